@@ -1,0 +1,8 @@
+"""crowdenv: robot navigation among the recorded ETH/UCY pedestrians, as Gymnasium envs."""
+
+from crowdenv.registration import ENV_IDS, register_envs
+
+register_envs()
+
+__version__ = "0.1.0"
+__all__ = ["ENV_IDS", "register_envs"]

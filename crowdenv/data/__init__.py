@@ -1,0 +1,40 @@
+"""Data layer: locating, downloading and parsing the ETH/UCY recordings."""
+
+from crowdenv.data.catalog import (
+    EXTRA_RECORDINGS,
+    PARTS,
+    SCENE_RECORDINGS,
+    SPLITS,
+    load_recording,
+    official_checkpoint_path,
+    raw_recording_path,
+    split_files,
+)
+from crowdenv.data.locate import DataNotFoundError, cache_dir, data_path, registry
+from crowdenv.data.trajectories import (
+    ANNOTATION_DT,
+    FRAME_STEP,
+    DataFormatError,
+    Recording,
+    read_trajectories,
+)
+
+__all__ = [
+    "ANNOTATION_DT",
+    "EXTRA_RECORDINGS",
+    "FRAME_STEP",
+    "PARTS",
+    "SCENE_RECORDINGS",
+    "SPLITS",
+    "DataFormatError",
+    "DataNotFoundError",
+    "Recording",
+    "cache_dir",
+    "data_path",
+    "load_recording",
+    "official_checkpoint_path",
+    "raw_recording_path",
+    "read_trajectories",
+    "registry",
+    "split_files",
+]

@@ -1,0 +1,139 @@
+"""Parse the standard 4-column ETH/UCY annotation files (frame, ped_id, x [m], y [m]).
+
+Frame ids step by :data:`FRAME_STEP` (10), one step being :data:`ANNOTATION_DT` = 0.4 s.
+Malformed input raises :class:`DataFormatError` naming the file and line; nothing is dropped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Final
+
+import numpy as np
+
+ANNOTATION_DT: Final[float] = 0.4  # [s] between two annotation frames
+FRAME_STEP: Final[int] = 10  # frame-id increment of one annotation step
+
+
+class DataFormatError(ValueError):
+    """A data file is malformed; the message names the file and the line."""
+
+    def __init__(self, path: str | Path, line: int | None, message: str) -> None:
+        where = f"{path}:{line}" if line is not None else f"{path}"
+        super().__init__(f"{where}: {message}")
+        self.path = str(path)
+        self.line = line
+
+
+@dataclass(frozen=True)
+class Recording:
+    """All pedestrian rows of one recording, sorted by (frame, ped_id).
+
+    ``steps`` are annotation-step indices (frame id // 10, so 0.4 s apart), ``ped_ids`` integer
+    ids, ``xy`` positions [m]. ``name`` is the file stem.
+    """
+
+    name: str
+    steps: np.ndarray  # (R,) int64
+    ped_ids: np.ndarray  # (R,) int64
+    xy: np.ndarray  # (R, 2) float64 [m]
+
+    @property
+    def first_step(self) -> int:
+        return int(self.steps.min())
+
+    @property
+    def last_step(self) -> int:
+        return int(self.steps.max())
+
+    @property
+    def duration(self) -> float:
+        """Time from the first to the last annotated frame [s]."""
+        return (self.last_step - self.first_step) * ANNOTATION_DT
+
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of all annotated positions [m]."""
+        lo = self.xy.min(axis=0)
+        hi = self.xy.max(axis=0)
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
+def _parse_int(token: str, what: str, path: Path, lineno: int) -> int:
+    try:
+        value = float(token)
+    except ValueError:
+        raise DataFormatError(path, lineno, f"{what} {token!r} is not a number") from None
+    if not math.isfinite(value) or value != int(value):
+        raise DataFormatError(path, lineno, f"{what} {token!r} is not an integer")
+    return int(value)
+
+
+def read_trajectories(path: str | Path, *, check_gaps: bool = True) -> Recording:
+    """Read one ETH/UCY file (tab or whitespace separated).
+
+    Raises :class:`DataFormatError` (file and line) for a wrong column count, a non-numeric
+    or non-finite field, a frame id not a multiple of 10, a duplicate (frame, ped) row, a track
+    with a gap (a pedestrian missing from frames inside its own track) when ``check_gaps``,
+    and an empty file; :class:`FileNotFoundError` for a missing file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such data file")
+    rows: list[tuple[int, int, float, float]] = []
+    line_of: dict[tuple[int, int], int] = {}
+    with open(path, encoding="utf-8") as f:
+        for lineno, line in enumerate(f, start=1):
+            tokens = line.split()
+            if not tokens:
+                continue
+            if len(tokens) != 4:
+                raise DataFormatError(
+                    path, lineno, f"expected 4 columns (frame, ped_id, x, y), got {len(tokens)}"
+                )
+            frame = _parse_int(tokens[0], "frame id", path, lineno)
+            ped = _parse_int(tokens[1], "pedestrian id", path, lineno)
+            coords = []
+            for axis, token in zip("xy", tokens[2:], strict=True):
+                try:
+                    value = float(token)
+                except ValueError:
+                    raise DataFormatError(path, lineno, f"{axis} {token!r} is not a number") from None
+                if not math.isfinite(value):
+                    raise DataFormatError(path, lineno, f"{axis} is {token!r}, not a finite number")
+                coords.append(value)
+            if frame % FRAME_STEP:
+                raise DataFormatError(
+                    path, lineno, f"frame id {frame} is not a multiple of {FRAME_STEP}"
+                )
+            key = (frame // FRAME_STEP, ped)
+            if key in line_of:
+                raise DataFormatError(
+                    path,
+                    lineno,
+                    f"duplicate row for frame {frame}, pedestrian {ped} (first at line {line_of[key]})",
+                )
+            line_of[key] = lineno
+            rows.append((key[0], ped, coords[0], coords[1]))
+    if not rows:
+        raise DataFormatError(path, None, "the file holds no data rows")
+    arr_steps = np.array([r[0] for r in rows], dtype=np.int64)
+    arr_ids = np.array([r[1] for r in rows], dtype=np.int64)
+    arr_xy = np.array([(r[2], r[3]) for r in rows], dtype=np.float64)
+    order = np.lexsort((arr_ids, arr_steps))
+    arr_steps, arr_ids, arr_xy = arr_steps[order], arr_ids[order], arr_xy[order]
+    if check_gaps:
+        by_ped = np.lexsort((arr_steps, arr_ids))
+        s, p = arr_steps[by_ped], arr_ids[by_ped]
+        jump = (np.diff(s) != 1) & (p[1:] == p[:-1])
+        if jump.any():
+            i = int(np.flatnonzero(jump)[0])
+            ped, before, after = int(p[i]), int(s[i]), int(s[i + 1])
+            raise DataFormatError(
+                path,
+                line_of[(after, ped)],
+                f"pedestrian {ped} jumps from frame {before * FRAME_STEP} to frame "
+                f"{after * FRAME_STEP} (a gap in its track)",
+            )
+    return Recording(path.stem, arr_steps, arr_ids, arr_xy)
