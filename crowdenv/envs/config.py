@@ -1,0 +1,276 @@
+"""Scenario configuration: typed dataclasses loaded from ``scenarios/<scene>.yaml``.
+
+Every key is required in the file; unknown or missing keys raise ``ValueError`` naming the key
+path (e.g. ``reward.collision``). Overrides come from ``gym.make(id, **kwargs)`` as nested dicts
+merged onto the file (see :func:`load_scenario`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from crowdenv.data.catalog import SCENE_RECORDINGS
+from crowdenv.data.trajectories import ANNOTATION_DT
+
+SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
+
+Kinematics = Literal["holonomic", "unicycle"]
+PredictorType = Literal["social_implicit", "constant_velocity", "none"]
+
+
+@dataclass(frozen=True)
+class Window:
+    """Episodes may start at any time in [start, end] [s] of ``recording`` (from its first frame)."""
+
+    recording: str
+    start: float  # [s]
+    end: float  # [s]
+
+
+@dataclass(frozen=True)
+class WindowsConfig:
+    """Start-time windows; ``train`` for learning, ``eval`` (disjoint) for evaluation."""
+
+    train: tuple[Window, ...]
+    eval: tuple[Window, ...]
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    radius: float  # [m]
+    max_speed: float  # [m/s]
+    preferred_speed: float  # [m/s]
+    kinematics: Kinematics
+    max_angular_speed: float  # [rad/s], unicycle only
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    """Start and goal drawn uniformly in ``region`` (xmin, ymin, xmax, ymax) [m]."""
+
+    region: tuple[float, float, float, float]  # [m]
+    min_start_goal_distance: float  # [m]
+    clearance: float  # [m] free space between robot and pedestrian surfaces at the start
+    max_tries: int
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    success: float
+    collision: float
+    out_of_bounds: float
+    discomfort_distance: float  # [m] between surfaces
+    discomfort_scale: float  # per [m s]
+    progress: float  # per [m] of progress toward the goal
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    max_pedestrians: int  # K nearest kept
+    sensing_range: float  # [m] centre to centre
+    history_steps: int  # observed positions, 0.4 s apart (the current one included)
+    position_limit: float  # [m] relative positions are clipped to +-this
+    velocity_limit: float  # [m/s] velocities are clipped to +-this
+
+
+@dataclass(frozen=True)
+class PredictorConfig:
+    type: PredictorType
+    num_samples: int  # S
+    horizon: int  # future steps, 0.4 s apart
+    noise_std: float  # [m/s] constant-velocity predictor: std of the per-sample velocity noise
+    online_metrics: bool  # compute ADE/FDE/AMD/AMV of each forecast once its future is known
+    summary: bool  # add per-step mean and covariance of the samples to the observation
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    scene: str
+    recordings: tuple[str, ...]
+    windows: WindowsConfig
+    window: Literal["train", "eval"]  # which windows reset() samples from by default
+    bounds_margin: float  # [m] the robot is out of bounds beyond the data extent plus this
+    pedestrian_radius: float  # [m]
+    control_period: float  # [s]
+    time_limit: float  # [s]
+    intrusion_distance: float  # [m] between surfaces, for the intrusion ratio
+    walls: tuple[tuple[float, float, float, float], ...]  # segments (x0, y0, x1, y1) [m]
+    robot: RobotConfig
+    sampling: SamplingConfig
+    reward: RewardConfig
+    observation: ObservationConfig
+    predictor: PredictorConfig
+    extra: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    @property
+    def max_steps(self) -> int:
+        """Control steps in one episode before truncation."""
+        return int(round(self.time_limit / self.control_period))
+
+
+def _convert(tp: Any, value: Any, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ValueError(f"{key}: expected a mapping, got {type(value).__name__}")
+        return _build(tp, value, key + ".")
+    if origin is Literal:
+        if value not in typing.get_args(tp):
+            raise ValueError(f"{key}: {value!r} is not one of {typing.get_args(tp)}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"{key}: expected a list, got {type(value).__name__}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{key}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ValueError(f"{key}: expected {len(args)} values, got {len(value)}")
+        return tuple(_convert(a, v, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if origin in (dict,) or tp is dict:
+        if not isinstance(value, dict):
+            raise ValueError(f"{key}: expected a mapping")
+        return dict(value)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{key}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"{key}: must be finite, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{key}: expected an integer, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"{key}: expected true or false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{key}: expected a string, got {value!r}")
+        return value
+    if isinstance(tp, types.UnionType):  # pragma: no cover - not used
+        raise TypeError(tp)
+    return value
+
+
+def _build(cls: type, data: dict[str, Any], prefix: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "extra"}
+    for k in data:
+        if k not in fields:
+            raise ValueError(f"unknown key {prefix + k!r}; expected one of {sorted(fields)}")
+    values = {}
+    for name in fields:
+        key = prefix + name
+        if name not in data:
+            raise ValueError(f"missing key {key!r}")
+        values[name] = _convert(hints[name], data[name], key)
+    return cls(**values)
+
+
+def merge(base: dict[str, Any], overrides: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Recursively merge ``overrides`` onto ``base``; an override key absent from base is an error."""
+    out = dict(base)
+    for k, v in overrides.items():
+        if k not in base:
+            raise ValueError(f"unknown key {prefix + k!r} in overrides; expected one of {sorted(base)}")
+        if isinstance(v, dict) and isinstance(base[k], dict):
+            out[k] = merge(base[k], v, f"{prefix}{k}.")
+        else:
+            out[k] = v
+    return out
+
+
+def scenario_dict(scene: str) -> dict[str, Any]:
+    """The raw mapping of ``scenarios/<scene>.yaml``."""
+    path = SCENARIO_DIR / f"{scene}.yaml"
+    if not path.is_file():
+        raise ValueError(f"no scenario file for scene {scene!r} at {path}")
+    with open(path, encoding="utf-8") as f:
+        data = yaml.safe_load(f)
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: the scenario file must hold a mapping")
+    return data
+
+
+def from_dict(data: dict[str, Any]) -> ScenarioConfig:
+    """Build and validate a :class:`ScenarioConfig` from a plain mapping."""
+    cfg = _build(ScenarioConfig, data, "")
+    validate(cfg)
+    return cfg
+
+
+def load_scenario(scene: str, overrides: dict[str, Any] | None = None) -> ScenarioConfig:
+    """Load ``scenarios/<scene>.yaml`` with ``overrides`` (nested dict) merged on top."""
+    data = scenario_dict(scene)
+    if overrides:
+        data = merge(data, overrides)
+    return from_dict(data)
+
+
+def _positive(value: float, key: str) -> None:
+    if not value > 0:
+        raise ValueError(f"{key}: must be > 0, got {value}")
+
+
+def validate(cfg: ScenarioConfig) -> None:
+    """Cross-field checks; raises ``ValueError`` naming the key."""
+    if cfg.scene not in SCENE_RECORDINGS:
+        raise ValueError(f"scene: unknown scene {cfg.scene!r}; expected one of {sorted(SCENE_RECORDINGS)}")
+    for name in cfg.recordings:
+        if name not in SCENE_RECORDINGS[cfg.scene]:
+            raise ValueError(f"recordings: {name!r} is not a recording of scene {cfg.scene!r}")
+    for part in ("train", "eval"):
+        windows = getattr(cfg.windows, part)
+        if not windows:
+            raise ValueError(f"windows.{part}: at least one window is needed")
+        for i, w in enumerate(windows):
+            if w.recording not in cfg.recordings:
+                raise ValueError(f"windows.{part}[{i}].recording: {w.recording!r} not in recordings")
+            if not 0 <= w.start <= w.end:
+                raise ValueError(f"windows.{part}[{i}]: need 0 <= start <= end, got {w.start}, {w.end}")
+    for key in ("pedestrian_radius", "control_period", "time_limit"):
+        _positive(getattr(cfg, key), key)
+    ratio = ANNOTATION_DT / cfg.control_period
+    inverse = cfg.control_period / ANNOTATION_DT
+    if not (abs(ratio - round(ratio)) < 1e-9 or abs(inverse - round(inverse)) < 1e-9):
+        raise ValueError(
+            f"control_period: must divide {ANNOTATION_DT} s or be a multiple of it, got {cfg.control_period}"
+        )
+    if abs(cfg.time_limit / cfg.control_period - cfg.max_steps) > 1e-6:
+        raise ValueError("time_limit: must be a whole number of control periods")
+    for key in ("radius", "max_speed", "preferred_speed", "max_angular_speed"):
+        _positive(getattr(cfg.robot, key), f"robot.{key}")
+    if cfg.robot.preferred_speed > cfg.robot.max_speed:
+        raise ValueError("robot.preferred_speed: must not exceed robot.max_speed")
+    x0, y0, x1, y1 = cfg.sampling.region
+    if not (x0 < x1 and y0 < y1):
+        raise ValueError("sampling.region: need xmin < xmax and ymin < ymax")
+    if math.hypot(x1 - x0, y1 - y0) < cfg.sampling.min_start_goal_distance:
+        raise ValueError("sampling.min_start_goal_distance: larger than the region's diagonal")
+    if cfg.sampling.max_tries < 1:
+        raise ValueError("sampling.max_tries: must be >= 1")
+    obs = cfg.observation
+    if obs.max_pedestrians < 1:
+        raise ValueError("observation.max_pedestrians: must be >= 1")
+    if obs.history_steps < 2:
+        raise ValueError("observation.history_steps: must be >= 2")
+    for key in ("sensing_range", "position_limit", "velocity_limit"):
+        _positive(getattr(obs, key), f"observation.{key}")
+    if cfg.predictor.num_samples < 1:
+        raise ValueError("predictor.num_samples: must be >= 1")
+    if cfg.predictor.horizon < 1:
+        raise ValueError("predictor.horizon: must be >= 1")
+    if cfg.predictor.type == "social_implicit" and (
+        cfg.predictor.horizon != 12 or obs.history_steps != 8
+    ):
+        raise ValueError("predictor.horizon / observation.history_steps: Social-Implicit needs 12 and 8")

@@ -1,0 +1,459 @@
+"""CrowdNav-<Scene>-v0: a robot crossing the recorded ETH/UCY pedestrians."""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from crowdenv.data.catalog import load_recording
+from crowdenv.data.trajectories import ANNOTATION_DT
+from crowdenv.envs.config import ScenarioConfig, load_scenario
+from crowdenv.envs.episode import EpisodeStats
+from crowdenv.envs.forecasts import make_forecaster
+from crowdenv.envs.observation import build_space, rotation
+from crowdenv.sim.replay import PedestrianReplay
+from crowdenv.sim.world import CrowdWorld
+
+RESET_OPTIONS = ("window", "recording", "start_time", "start", "goal")
+
+
+@cache
+def _replay(name: str) -> PedestrianReplay:
+    return PedestrianReplay.from_recording(load_recording(name))
+
+
+class CrowdNavEnv(gym.Env):
+    """Navigate a robot to its goal through a replayed ETH/UCY crowd.
+
+    ## Description
+    Pedestrians follow their recorded tracks exactly (they do not react to the robot). Each
+    episode starts at a random time inside the scenario's training (or evaluation) windows, with
+    a start and a goal drawn in the scene's busy region at least 8 m apart, clear of everyone.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``, scaled to the robot's limits and clipped. Holonomic (default):
+    a velocity (vx, vy) in the robot frame times ``max_speed`` [m/s], its norm capped at
+    ``max_speed``. Unicycle: (forward speed times ``max_speed`` [m/s], turn rate times
+    ``max_angular_speed`` [rad/s]). NaN/inf or a wrong shape raise ``ValueError``.
+
+    ## Observation Space
+    A ``Dict`` of 1-D float32 Boxes in the robot frame (see :mod:`crowdenv.envs.observation`):
+
+    | key | logical shape | content |
+    |---|---|---|
+    | robot | (6,) | vx, vy [m/s], goal dx, dy [m], radius [m], preferred speed [m/s] |
+    | pedestrians | (K, 5) | K nearest within sensing range: dx, dy [m], vx, vy [m/s], radius [m] |
+    | pedestrian_mask | (K,) | 1 for a real pedestrian, 0 for padding |
+    | history | (K, 8, 2) | their positions over the last 2.8 s, 0.4 s apart, current last [m] |
+    | history_mask | (K, 8) | 1 where observed, 0 where padded (by the earliest observed position) |
+    | predictions | (K, 12, S, 2) | S forecast samples per future step, 0.4 s apart [m] |
+
+    Pedestrian velocities are backward differences over 0.4 s (what a robot could observe).
+
+    ## Rewards
+    CrowdNav-style, constants in the scenario file: ``success`` (+1) on reaching the goal,
+    ``collision`` (-0.25) on contact, ``out_of_bounds`` (-0.25) on leaving the scene; otherwise
+    ``(d_min - 0.2) * 0.5 * dt`` when the nearest pedestrian surface is closer than 0.2 m; plus
+    ``progress * (previous goal distance - goal distance)`` every step (potential-based shaping).
+
+    ## Episode End
+    Terminated on success (the robot's path passes within its radius of the goal), collision
+    (pymunk contact with a pedestrian or wall) or leaving the bounds; truncated at the time
+    limit (40 s). ``info`` flags why (``is_success``, ``collision``, ``timeout``,
+    ``out_of_bounds``); the final step's ``info["episode_metrics"]`` summarises the episode.
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+
+    def __init__(
+        self,
+        scene: str = "eth",
+        render_mode: str | None = None,
+        config: dict[str, Any] | None = None,
+        **overrides: Any,
+    ) -> None:
+        """``config`` and keyword ``overrides`` are merged onto ``scenarios/<scene>.yaml``;
+        ``predictor="none"`` is short for ``predictor={"type": "none"}``."""
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} not in {self.metadata['render_modes']}")
+        merged: dict[str, Any] = dict(config or {})
+        for key, value in overrides.items():
+            if key == "predictor" and isinstance(value, str):
+                value = {"type": value}
+            merged[key] = value
+        self.cfg: ScenarioConfig = load_scenario(scene, merged)
+        self.render_mode = render_mode
+        self.observation_space = build_space(self.cfg)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.forecaster = make_forecaster(self.cfg.predictor, self.cfg.scene)
+        self._worlds: dict[str, CrowdWorld] = {}
+        self.world: CrowdWorld | None = None
+        self.goal = np.zeros(2)
+        self._stats = EpisodeStats(self.cfg.intrusion_distance)
+        self._scene_step = -1
+        self._forecast = np.zeros((0, self.cfg.predictor.horizon, 1, 2), dtype=np.float32)
+        self._steps = 0
+        self._done = True
+        self._forecast_rng = np.random.default_rng(0)
+
+    # --- set-up ----------------------------------------------------------------------------
+    def _world_for(self, recording: str) -> CrowdWorld:
+        world = self._worlds.get(recording)
+        if world is None:
+            world = CrowdWorld(
+                _replay(recording),
+                robot_radius=self.cfg.robot.radius,
+                pedestrian_radius=self.cfg.pedestrian_radius,
+                robot_max_speed=self.cfg.robot.max_speed,
+                walls=self.cfg.walls,
+            )
+            ratio = self.cfg.control_period / world.substep
+            if abs(ratio - round(ratio)) > 1e-6:
+                raise ValueError("control_period: not a multiple of the physics substep")
+            self._worlds[recording] = world
+        return world
+
+    def _bounds(self) -> tuple[float, float, float, float]:
+        assert self.world is not None
+        x0, y0, x1, y1 = self.world.replay.bounds
+        m = self.cfg.bounds_margin
+        return x0 - m, y0 - m, x1 + m, y1 + m
+
+    def _clear_of_pedestrians(self, point: np.ndarray, k: int) -> bool:
+        assert self.world is not None
+        replay = self.world.replay
+        present = replay.present[k]
+        if not present.any():
+            return True
+        d = np.linalg.norm(replay.positions[k, present] - point, axis=1)
+        gap = self.cfg.robot.radius + self.cfg.pedestrian_radius + self.cfg.sampling.clearance
+        return bool((d >= gap).all())
+
+    def _sample_start_goal(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        s = self.cfg.sampling
+        lo = np.array(s.region[:2])
+        hi = np.array(s.region[2:])
+        for _ in range(s.max_tries):
+            start = self.np_random.uniform(lo, hi)
+            goal = self.np_random.uniform(lo, hi)
+            if np.linalg.norm(goal - start) < s.min_start_goal_distance:
+                continue
+            if self._clear_of_pedestrians(start, k) and self._clear_of_pedestrians(goal, k):
+                return start, goal
+        raise RuntimeError(
+            f"no start/goal pair found in {s.max_tries} tries (sampling.region {s.region}, "
+            f"min_start_goal_distance {s.min_start_goal_distance} m) at step {k}"
+        )
+
+    def _choose_window(self, part: str, recording: str | None) -> tuple[str, float]:
+        if part not in ("train", "eval"):
+            raise ValueError(f"options['window']: expected 'train' or 'eval', got {part!r}")
+        windows = [w for w in getattr(self.cfg.windows, part) if recording in (None, w.recording)]
+        if not windows:
+            raise ValueError(f"options['recording']: {recording!r} has no {part} window")
+        lengths = np.array([w.end - w.start for w in windows]) + 1e-6
+        w = windows[int(self.np_random.choice(len(windows), p=lengths / lengths.sum()))]
+        return w.recording, float(self.np_random.uniform(w.start, w.end))
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Start an episode. ``options``: ``window`` ("train"/"eval"), ``recording``,
+        ``start_time`` [s], ``start`` and ``goal`` (x, y) [m]."""
+        super().reset(seed=seed)
+        options = dict(options or {})
+        for key in options:
+            if key not in RESET_OPTIONS:
+                raise ValueError(f"unknown reset option {key!r}; expected one of {RESET_OPTIONS}")
+        recording, t0 = self._choose_window(
+            options.get("window", self.cfg.window), options.get("recording")
+        )
+        if "start_time" in options:
+            t0 = float(options["start_time"])
+        self.world = self._world_for(recording)
+        k0 = int(round(t0 / ANNOTATION_DT))
+        if not 0 <= k0 < self.world.replay.num_steps - 1:
+            raise ValueError(f"options['start_time']: {t0} s is outside recording {recording!r}")
+        start, goal = self._sample_start_goal(k0)
+        if "start" in options:
+            start = self._point(options["start"], "start")
+        if "goal" in options:
+            goal = self._point(options["goal"], "goal")
+        self.goal = goal
+        d = goal - start
+        self.world.reset(k0, (float(start[0]), float(start[1])), math.atan2(d[1], d[0]))
+        self._t0 = self.world.time
+        # the forecaster's noise comes from its own generator, derived from np_random
+        self._forecast_rng = np.random.default_rng(self.np_random.integers(2**63))
+        self._stats = EpisodeStats(self.cfg.intrusion_distance)
+        self._steps = 0
+        self._done = False
+        self._goal_distance = float(np.linalg.norm(d))
+        self._scene_step = -1
+        self._update_now()
+        self._path: list[np.ndarray] = [self.world.robot_position]
+        return self._observe(), self._info(False, False, False, False)
+
+    @staticmethod
+    def _point(value: Any, name: str) -> np.ndarray:
+        p = np.asarray(value, dtype=np.float64)
+        if p.shape != (2,) or not np.isfinite(p).all():
+            raise ValueError(f"options[{name!r}]: expected a finite (x, y) in metres, got {value!r}")
+        return p
+
+    # --- dynamics --------------------------------------------------------------------------
+    def _heading(self) -> float:
+        """[rad] the robot frame's x axis: body angle (unicycle) or direction to the goal."""
+        assert self.world is not None
+        if self.cfg.robot.kinematics == "unicycle":
+            return float(self.world.robot.angle)
+        p = self.world.robot.position
+        return math.atan2(self.goal[1] - p.y, self.goal[0] - p.x)
+
+    def _check_action(self, action: Any) -> np.ndarray:
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be numeric with shape (2,), got {action!r}") from None
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,), got shape {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        return np.minimum(np.maximum(a, -1.0), 1.0)
+
+    def step(
+        self, action: Any
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        if self.world is None or self._done:
+            raise RuntimeError("call reset() before step() (the episode has ended)")
+        a = self._check_action(action)
+        world, robot, cfg = self.world, self.cfg.robot, self.cfg
+        before = self._origin
+        heading = self._heading()
+        if robot.kinematics == "holonomic":
+            v = a * robot.max_speed
+            speed = math.hypot(v[0], v[1])
+            if speed > robot.max_speed:
+                v *= robot.max_speed / speed
+            c, s = math.cos(heading), math.sin(heading)
+            world.command(c * v[0] - s * v[1], s * v[0] + c * v[1])
+            contacts = world.advance(cfg.control_period)
+        else:
+            world.command(0.0, 0.0, float(a[1]) * robot.max_angular_speed)
+            contacts = world.advance(cfg.control_period, unicycle_speed=float(a[0]) * robot.max_speed)
+        after = world.robot_position
+        self._steps += 1
+        self._path.append(after)
+
+        collision = contacts.any
+        success = _segment_point_distance(before, after, self.goal) <= robot.radius
+        x0, y0, x1, y1 = self._bounds()
+        out_of_bounds = not (x0 <= after[0] <= x1 and y0 <= after[1] <= y1)
+        terminated = collision or success or out_of_bounds
+        truncated = not terminated and self._steps >= cfg.max_steps
+        success = success and not collision
+
+        goal_distance = math.hypot(self.goal[0] - after[0], self.goal[1] - after[1])
+        self._update_now(after)
+        self._stats.record(math.hypot(after[0] - before[0], after[1] - before[1]), self._nearest)
+        r = cfg.reward
+        reward = r.progress * (self._goal_distance - goal_distance)
+        self._goal_distance = goal_distance
+        if collision:
+            reward += r.collision
+        elif success:
+            reward += r.success
+        elif out_of_bounds:
+            reward += r.out_of_bounds
+        elif self._nearest < r.discomfort_distance:
+            reward += (self._nearest - r.discomfort_distance) * r.discomfort_scale * cfg.control_period
+
+        self._done = terminated or truncated
+        info = self._info(success, collision, truncated, out_of_bounds)
+        if contacts.pedestrians:
+            replay = world.replay
+            info["collided_with"] = [int(replay.ped_ids[j]) for j in contacts.pedestrians]
+        if self._done:
+            info["episode_metrics"] = self._stats.summary(
+                success=success,
+                collision=collision,
+                timeout=truncated,
+                out_of_bounds=out_of_bounds and not collision,
+                elapsed=world.time - self._t0,
+            )
+        return self._observe(), float(reward), terminated, truncated, info
+
+    def _info(self, success: bool, collision: bool, timeout: bool, oob: bool) -> dict[str, Any]:
+        assert self.world is not None
+        return {
+            "is_success": bool(success),
+            "collision": bool(collision),
+            "timeout": bool(timeout),
+            "out_of_bounds": bool(oob),
+            "min_distance": self._nearest,  # [m] surface to nearest pedestrian (inf if none)
+            "goal_distance": self._goal_distance,  # [m] centre to goal
+            "time": self.world.time,  # [s] in the recording
+        }
+
+    # --- observation -----------------------------------------------------------------------
+    def _update_now(self, robot_position: np.ndarray | None = None) -> None:
+        """Cache who is where at the current time, and the nearest surface distance [m]."""
+        assert self.world is not None
+        self._origin = self.world.robot_position if robot_position is None else robot_position
+        self._now_cols, self._now_pos = self.world.replay.state_at(self.world.time)
+        rel = self._now_pos - self._origin
+        self._now_d2 = np.einsum("ij,ij->i", rel, rel)
+        if len(rel) == 0:
+            self._nearest = math.inf
+        else:
+            gap = self.cfg.robot.radius + self.cfg.pedestrian_radius
+            self._nearest = float(math.sqrt(self._now_d2.min()) - gap)
+        self._now_step = int(math.floor(self.world.time / ANNOTATION_DT + 1e-9))
+        if self.forecaster is not None and self._now_step != self._scene_step:
+            self._refresh_scene(self._now_step)
+
+    def _refresh_scene(self, k: int) -> None:
+        """Histories of everyone present at annotation step ``k``, and one batched forecast."""
+        assert self.world is not None and self.forecaster is not None
+        replay = self.world.replay
+        columns = np.flatnonzero(replay.present[k])
+        self._scene_cols = columns
+        self._scene_hist, self._scene_valid = replay.history(
+            columns, k, max(self.cfg.observation.history_steps, 8)
+        )
+        self._scene_step = k
+        p = self.cfg.predictor
+        if len(columns):
+            self._forecast = self.forecaster.predict(
+                self._scene_hist[:, -8:], p.num_samples, self._forecast_rng
+            )
+        else:
+            self._forecast = np.zeros((0, p.horizon, p.num_samples, 2), dtype=np.float32)
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        cfg, o = self.cfg, self.cfg.observation
+        origin = self._origin
+        rot = rotation(self._heading())
+        K, H = o.max_pedestrians, o.history_steps
+        lim, vlim = o.position_limit, o.velocity_limit
+
+        inside = np.flatnonzero(self._now_d2 <= o.sensing_range * o.sensing_range)
+        if len(inside) > K:
+            inside = inside[np.argpartition(self._now_d2[inside], K - 1)[:K]]
+        chosen = inside[np.argsort(self._now_d2[inside], kind="stable")]
+        n = len(chosen)
+        if self.forecaster is None:
+            hist, hist_valid = self.world.replay.history(self._now_cols[chosen], self._now_step, H)
+        else:
+            rows = np.searchsorted(self._scene_cols, self._now_cols[chosen])
+            hist, hist_valid = self._scene_hist[rows, -H:], self._scene_valid[rows, -H:]
+        vel = (hist[:, -1] - hist[:, -2]) / ANNOTATION_DT
+
+        peds = np.zeros((K, 5), dtype=np.float32)
+        peds[:n, 0:2] = (self._now_pos[chosen] - origin) @ rot
+        peds[:n, 2:4] = _clip(vel @ rot, vlim)
+        peds[:n, 4] = cfg.pedestrian_radius
+        mask = np.zeros(K, dtype=np.float32)
+        mask[:n] = 1.0
+        history = np.zeros((K, H, 2), dtype=np.float32)
+        history[:n] = (hist - origin) @ rot
+        history_mask = np.zeros((K, H), dtype=np.float32)
+        history_mask[:n] = hist_valid
+
+        robot_v = self.world.robot_velocity @ rot  # type: ignore[union-attr]
+        goal_rel = (self.goal - origin) @ rot
+        robot = np.array(
+            [robot_v[0], robot_v[1], goal_rel[0], goal_rel[1], cfg.robot.radius,
+             cfg.robot.preferred_speed],
+            dtype=np.float32,
+        )
+        _clip(robot[0:2], vlim)
+        _clip(robot[2:4], lim)
+        obs = {
+            "robot": robot,
+            "pedestrians": _clip(peds, lim).reshape(-1),
+            "pedestrian_mask": mask,
+            "history": _clip(history, lim).reshape(-1),
+            "history_mask": history_mask.reshape(-1),
+        }
+        if self.forecaster is not None:
+            p = cfg.predictor
+            pred = np.zeros((K, p.horizon, p.num_samples, 2), dtype=np.float32)
+            pred[:n] = (self._forecast[rows] - origin.astype(np.float32)) @ rot.astype(np.float32)
+            pred = _clip(pred, lim)
+            obs["predictions"] = pred.reshape(-1)
+            if p.summary:
+                mean = pred.mean(axis=2)
+                dev = pred - mean[:, :, None, :]
+                cov = np.stack(
+                    [
+                        (dev[..., 0] ** 2).mean(axis=2),
+                        (dev[..., 0] * dev[..., 1]).mean(axis=2),
+                        (dev[..., 1] ** 2).mean(axis=2),
+                    ],
+                    axis=-1,
+                )
+                obs["prediction_mean"] = mean.reshape(-1)
+                obs["prediction_cov"] = _clip(cov, lim * lim).reshape(-1)
+        return obs
+
+    # --- rendering -------------------------------------------------------------------------
+    def snapshot(self) -> dict[str, Any]:
+        """Plain arrays describing the current scene in world coordinates [m] (for drawing)."""
+        assert self.world is not None
+        world, replay = self.world, self.world.replay
+        columns, pos = self._now_cols, self._now_pos
+        hist, valid = replay.history(columns, self._now_step, self.cfg.observation.history_steps)
+        snap: dict[str, Any] = {
+            "time": world.time,
+            "bounds": self._bounds(),
+            "walls": self.cfg.walls,
+            "robot_position": world.robot_position,
+            "robot_heading": self._heading(),
+            "robot_radius": self.cfg.robot.radius,
+            "robot_path": np.array(self._path),
+            "goal": self.goal.copy(),
+            "pedestrian_ids": replay.ped_ids[columns],
+            "pedestrian_positions": pos,
+            "pedestrian_radius": self.cfg.pedestrian_radius,
+            "histories": hist,
+            "history_valid": valid,
+        }
+        if self.forecaster is not None:
+            snap["forecast_ids"] = replay.ped_ids[self._scene_cols]
+            snap["forecast"] = self._forecast
+        return snap
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self.world is None:
+            raise RuntimeError("call reset() before render()")
+        from crowdenv.rendering.topdown import draw_scene
+
+        return draw_scene(self.snapshot())
+
+
+def _clip(x: np.ndarray, limit: float) -> np.ndarray:
+    """Clip to [-limit, limit] in place (plain ufuncs: np.clip's wrappers cost more here)."""
+    np.minimum(x, limit, out=x)
+    np.maximum(x, -limit, out=x)
+    return x
+
+
+def _segment_point_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> float:
+    """Distance [m] from point ``p`` to the segment ``a``-``b``."""
+    abx, aby = b[0] - a[0], b[1] - a[1]
+    apx, apy = p[0] - a[0], p[1] - a[1]
+    denom = abx * abx + aby * aby
+    t = 0.0 if denom == 0.0 else min(1.0, max(0.0, (apx * abx + apy * aby) / denom))
+    return math.hypot(a[0] + t * abx - p[0], a[1] + t * aby - p[1])

@@ -1,0 +1,1 @@
+"""Drawing beside the simulation: the simulator never imports this package."""

@@ -1,0 +1,211 @@
+"""The pymunk world: replayed pedestrians (kinematic circles) around a robot (dynamic circle).
+
+No Gymnasium, rendering or torch here. Contacts are detected by pymunk collision handlers on
+collision types; nothing in this module draws random numbers, so a run is a pure function of its
+inputs and bit-for-bit repeatable.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymunk
+
+from crowdenv.data.trajectories import ANNOTATION_DT
+from crowdenv.sim.replay import PedestrianReplay
+
+ROBOT, PEDESTRIAN, WALL = 1, 2, 3  # pymunk collision types
+
+
+@dataclass
+class Contacts:
+    """Contacts that began during the last :meth:`CrowdWorld.advance` call."""
+
+    pedestrians: list[int] = field(default_factory=list)  # replay column indices
+    wall: bool = False
+
+    def clear(self) -> None:
+        self.pedestrians.clear()
+        self.wall = False
+
+    @property
+    def any(self) -> bool:
+        return bool(self.pedestrians) or self.wall
+
+
+class CrowdWorld:
+    """A robot among replayed pedestrians.
+
+    Time ``t`` [s] counts from the replay's first frame. Pedestrians present at annotation steps
+    ``k`` and ``k+1`` are in the space during ``[k, k+1) * 0.4 s``, placed exactly at the
+    recorded position at step ``k`` and moved with the constant velocity that reaches the
+    recorded position at ``k+1``. The robot is velocity-controlled: :meth:`advance` holds a
+    commanded velocity [m/s] (and angular velocity [rad/s]) for a duration, in substeps short
+    enough that no body moves more than ``max_substep_travel`` relative to another.
+    """
+
+    def __init__(
+        self,
+        replay: PedestrianReplay,
+        *,
+        robot_radius: float = 0.3,  # [m]
+        pedestrian_radius: float = 0.3,  # [m]
+        robot_max_speed: float = 1.0,  # [m/s]
+        walls: tuple[tuple[float, float, float, float], ...] = (),  # [m]
+        max_substep_travel: float | None = None,  # [m]; default min(radius)
+    ) -> None:
+        self.replay = replay
+        self.robot_radius = robot_radius
+        self.pedestrian_radius = pedestrian_radius
+        travel = max_substep_travel or min(robot_radius, pedestrian_radius)
+        relative_speed = robot_max_speed + replay.max_speed()
+        #: physics substeps per 0.4 s annotation step
+        self.substeps_per_frame = max(1, math.ceil(relative_speed * ANNOTATION_DT / travel))
+        self.substep = ANNOTATION_DT / self.substeps_per_frame  # [s]
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.contacts = Contacts()
+        self.space.on_collision(ROBOT, PEDESTRIAN, begin=self._on_pedestrian)
+        self.space.on_collision(ROBOT, WALL, begin=self._on_wall)
+        for x0, y0, x1, y1 in walls:
+            seg = pymunk.Segment(self.space.static_body, (x0, y0), (x1, y1), 0.0)
+            seg.collision_type = WALL
+            self.space.add(seg)
+        self.robot = pymunk.Body(1.0, float("inf"))  # no rotation from contacts
+        self._robot_shape = pymunk.Circle(self.robot, robot_radius)
+        self._robot_shape.collision_type = ROBOT
+        self.space.add(self.robot, self._robot_shape)
+        self.robot_max_speed = robot_max_speed
+        self._bodies: dict[int, pymunk.Body] = {}  # replay column -> body in the space
+        self._pool: list[pymunk.Body] = []  # removed bodies, reused
+        self._command = (0.0, 0.0, 0.0)
+        self.step_index = 0  # annotation step the current ped velocities belong to
+        self._substep_count = 0  # substeps since step_index began
+        self.time = 0.0
+
+    # --- callbacks -------------------------------------------------------------------------
+    def _on_pedestrian(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        ped_shape = arbiter.shapes[1] if arbiter.shapes[0] is self._robot_shape else arbiter.shapes[0]
+        self.contacts.pedestrians.append(ped_shape.ped_column)  # type: ignore[attr-defined]
+        arbiter.process_collision = False  # detect only: the episode ends on contact
+
+    def _on_wall(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self.contacts.wall = True
+
+    # --- state -----------------------------------------------------------------------------
+    def reset(self, step: int, robot_position: tuple[float, float], heading: float = 0.0) -> None:
+        """Put the clock at annotation ``step`` and the robot at rest at ``robot_position`` [m]."""
+        for body in list(self._bodies.values()):
+            self.space.remove(body, *body.shapes)
+            self._pool.append(body)
+        self._bodies.clear()
+        self.step_index = step
+        self._substep_count = 0
+        self.time = step * ANNOTATION_DT
+        self.robot.position = robot_position
+        self.robot.velocity = (0.0, 0.0)
+        self.robot.angle = heading
+        self.robot.angular_velocity = 0.0
+        self._command = (0.0, 0.0, 0.0)
+        self._sync_pedestrians(step)
+        self.space.reindex_shapes_for_body(self.robot)
+        self.contacts.clear()
+
+    def _sync_pedestrians(self, k: int) -> None:
+        """Add, move and remove pedestrian bodies for the interval starting at step ``k``.
+
+        Only pedestrians that could touch the robot during the interval are put in the space
+        (centre distance at most both radii plus both bodies' travel over 0.4 s), which keeps
+        contact detection exact while sparing pymunk the far-away crowd.
+        """
+        rp = self.replay
+        moving = rp.moving_mask[k]
+        p0, v = rp.positions[k], rp.velocity[k]
+        cols = np.flatnonzero(moving)
+        if len(cols):
+            rel = p0[cols] - self.robot_position
+            reach = (
+                self.robot_radius
+                + self.pedestrian_radius
+                + (self.robot_max_speed + rp.speed[k, cols]) * ANNOTATION_DT
+                + 1e-3
+            )
+            wanted = set(cols[(rel * rel).sum(axis=1) <= reach * reach].tolist())
+        else:
+            wanted = set()
+        for j in [j for j in self._bodies if j not in wanted]:
+            body = self._bodies.pop(j)
+            self.space.remove(body, *body.shapes)
+            self._pool.append(body)
+        for j in wanted:
+            body = self._bodies.get(j)
+            if body is None:
+                body = self._pool.pop() if self._pool else self._new_pedestrian_body()
+                next(iter(body.shapes)).ped_column = j  # type: ignore[attr-defined]
+                body.position = (float(p0[j, 0]), float(p0[j, 1]))
+                self._bodies[j] = body
+                self.space.add(body, *body.shapes)
+            else:
+                body.position = (float(p0[j, 0]), float(p0[j, 1]))
+            body.velocity = (float(v[j, 0]), float(v[j, 1]))
+
+    def _new_pedestrian_body(self) -> pymunk.Body:
+        body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        shape = pymunk.Circle(body, self.pedestrian_radius)
+        shape.collision_type = PEDESTRIAN
+        body._crowd_shape = shape  # type: ignore[attr-defined]  # keep the shape alive in the pool
+        return body
+
+    def command(self, vx: float, vy: float, omega: float = 0.0) -> None:
+        """Hold the robot's velocity (vx, vy) [m/s] and angular velocity [rad/s]."""
+        self._command = (vx, vy, omega)
+
+    def advance(self, duration: float, unicycle_speed: float | None = None) -> Contacts:
+        """Run the physics for ``duration`` [s] (a multiple of the substep).
+
+        With ``unicycle_speed`` [m/s] the robot drives along its heading, turning at the
+        commanded angular velocity; otherwise it moves with the commanded (vx, vy).
+        """
+        n = int(round(duration / self.substep))
+        if abs(n * self.substep - duration) > 1e-9:
+            raise ValueError(f"duration {duration} s is not a multiple of the substep {self.substep} s")
+        self.contacts.clear()
+        vx, vy, omega = self._command
+        robot = self.robot
+        h = self.substep
+        for _ in range(n):
+            if unicycle_speed is not None:
+                a = robot.angle
+                robot.velocity = (unicycle_speed * math.cos(a), unicycle_speed * math.sin(a))
+                robot.angular_velocity = omega
+            else:
+                robot.velocity = (vx, vy)
+            self.space.step(h)
+            self._substep_count += 1
+            if self._substep_count == self.substeps_per_frame:
+                self._substep_count = 0
+                self.step_index += 1
+                self._sync_pedestrians(self.step_index)
+        self.time = (self.step_index + self._substep_count / self.substeps_per_frame) * ANNOTATION_DT
+        return self.contacts
+
+    # --- queries ---------------------------------------------------------------------------
+    @property
+    def robot_position(self) -> np.ndarray:
+        p = self.robot.position
+        return np.array([p.x, p.y])
+
+    @property
+    def robot_velocity(self) -> np.ndarray:
+        v = self.robot.velocity
+        return np.array([v.x, v.y])
+
+    def pedestrian_columns(self) -> list[int]:
+        """Replay columns of the pedestrian bodies now in the space (those near the robot)."""
+        return list(self._bodies)
+
+    def pedestrian_body_positions(self) -> np.ndarray:
+        """(n, 2) positions [m] of the pedestrian bodies, in :meth:`pedestrian_columns` order."""
+        return np.array([tuple(b.position) for b in self._bodies.values()]).reshape(-1, 2)

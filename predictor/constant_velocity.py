@@ -1,0 +1,40 @@
+"""Constant-velocity forecaster with Gaussian velocity noise: the standard sampling baseline."""
+
+from __future__ import annotations
+
+import numpy as np
+
+DT = 0.4  # [s] between observed and predicted positions
+
+
+class ConstantVelocityPredictor:
+    """Each sample keeps the last observed velocity plus a draw from N(0, noise_std^2 I).
+
+    ``predict`` has the same contract as the Social-Implicit forecaster: absolute histories
+    (N, H, 2) [m], 0.4 s apart, last entry the current position, give (N, horizon, S, 2) sample
+    positions [m]. The velocity is the last observed displacement over 0.4 s (zero for H = 1 or
+    a history padded with its first position).
+    """
+
+    def __init__(self, noise_std: float = 0.3, horizon: int = 12) -> None:
+        if noise_std < 0:
+            raise ValueError(f"noise_std must be >= 0 [m/s], got {noise_std}")
+        self.noise_std = noise_std  # [m/s]
+        self.horizon = horizon
+
+    def predict(
+        self, histories: np.ndarray, num_samples: int, rng: np.random.Generator
+    ) -> np.ndarray:
+        h = np.asarray(histories, dtype=np.float64)
+        if h.ndim != 3 or h.shape[-1] != 2 or h.shape[1] < 1:
+            raise ValueError(f"histories must have shape (N, H, 2), got {h.shape}")
+        if not np.isfinite(h).all():
+            raise ValueError("histories contain NaN or inf")
+        if num_samples < 1:
+            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        n = h.shape[0]
+        v = (h[:, -1] - h[:, -2]) / DT if h.shape[1] > 1 else np.zeros((n, 2))
+        noise = rng.standard_normal((n, 1, num_samples, 2)) * self.noise_std
+        t = (np.arange(1, self.horizon + 1) * DT)[None, :, None, None]  # [s]
+        out = h[:, -1][:, None, None, :] + (v[:, None, None, :] + noise) * t
+        return out.astype(np.float32)

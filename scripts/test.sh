@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Set up (if needed) and run the whole test suite, slow tests included. Extra arguments go to
+# pytest, e.g. `bash scripts/test.sh -m "not slow"` for the fast subset.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+. .venv/bin/activate
+ruff check .
+python -m pytest "$@"

@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# Set up (if needed) and run the main job: PPO on CrowdNav-ETH-v0 with the default budget.
+# Extra arguments go to agents/train_ppo.py.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+. .venv/bin/activate
+python agents/train_ppo.py "$@"
