@@ -9,11 +9,10 @@ ratio to its target (3,000 steps/s without predictions, 1,500 with constant-velo
 
 from __future__ import annotations
 
-import _single_core  # noqa: F401  (must come first)
-
 import argparse
 import time
 
+import _single_core  # noqa: F401  (must come first)
 import gymnasium as gym
 import numpy as np
 import pymunk

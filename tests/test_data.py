@@ -11,8 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crowdenv.data import DataFormatError, DataNotFoundError, read_trajectories
-from crowdenv.data import locate
+from crowdenv.data import DataFormatError, DataNotFoundError, locate, read_trajectories
 
 
 def _write(tmp_path: Path, text: str) -> Path:

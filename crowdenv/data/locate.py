@@ -122,7 +122,9 @@ def _download(relpath: str, digest: str, *, progress: bool) -> Path:
             progressbar=progress,
         )
     except ValueError as err:  # pooch's hash mismatch; the bad file is already removed
-        raise DataNotFoundError(f"download of '{relpath}' from {url} failed its SHA-256 check: {err}") from err
+        raise DataNotFoundError(
+            f"download of '{relpath}' from {url} failed its SHA-256 check: {err}"
+        ) from err
     except Exception as err:  # network errors of any kind
         raise DataNotFoundError(
             f"could not download '{relpath}' from {url} ({type(err).__name__}: {err}). "

@@ -1,0 +1,58 @@
+"""A recording is written and read back with rerun's own reader."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from crowdenv.record import record
+
+pytestmark = pytest.mark.usefixtures("real_data")
+
+def _read(path: Path) -> dict[str, list]:
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, list] = {}
+    for chunk in RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        for name in names:
+            if name.endswith(":positions") or name.endswith(":strips") or name.endswith(":scalars"):
+                times = batch.column("sim_time").to_pylist() if "sim_time" in names else [None] * len(batch)
+                values = batch.column(name).to_pylist()
+                rows.setdefault(chunk.entity_path, []).extend(zip(times, values, strict=True))
+    return rows
+
+def test_recording_has_the_scene_and_sample_clouds(tmp_path: Path) -> None:
+    out = record(
+        "CrowdNav-Zara2-v0", "goal", 2, tmp_path / "zara2.rrd", seed=1, predictor="constant_velocity"
+    )
+    rows = _read(out)
+    for entity in (
+        "/world/bounds",
+        "/world/pedestrians",
+        "/world/histories",
+        "/world/robot",
+        "/world/robot/path",
+        "/world/goal",
+        "/world/predictions/t01",
+        "/world/predictions/t12",
+        "/metrics/step/reward",
+        "/metrics/episode/success",
+    ):
+        assert entity in rows, f"{entity} missing from the recording"
+    peds = {t: len(v) for t, v in rows["/world/pedestrians"] if v is not None}
+    checked = 0
+    for t, points in rows["/world/predictions/t06"]:
+        if points is not None and t in peds and peds[t]:
+            assert len(points) == 20 * peds[t]  # S = 20 samples per agent and step
+            checked += 1
+    assert checked > 3
+    assert len(rows["/metrics/episode/success"]) == 2  # one summary per episode
+    times = [t for t, _ in rows["/world/robot"]]
+    assert times == sorted(times)  # episodes laid end to end on sim_time
+
+def test_record_cli_rejects_unknown_policy(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="--policy"):
+        record("CrowdNav-ETH-v0", str(tmp_path / "missing.zip"), 1, tmp_path / "x.rrd")
