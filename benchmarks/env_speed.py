@@ -22,6 +22,7 @@ import crowdenv
 CONFIGS = {
     "none": ({"predictor": {"type": "none"}}, 3000.0),
     "constant_velocity": ({"predictor": {"type": "constant_velocity", "online_metrics": False}}, 1500.0),
+    "constant_velocity+metrics": ({"predictor": {"type": "constant_velocity", "online_metrics": True}}, None),
     "social_implicit": ({"predictor": {"type": "social_implicit", "online_metrics": False}}, None),
     "social_implicit+metrics": ({"predictor": {"type": "social_implicit", "online_metrics": True}}, 1000.0),
 }

@@ -14,6 +14,7 @@ from crowdenv.data.catalog import load_recording
 from crowdenv.data.trajectories import ANNOTATION_DT
 from crowdenv.envs.config import ScenarioConfig, load_scenario
 from crowdenv.envs.episode import EpisodeStats
+from crowdenv.envs.forecast_metrics import OnlineForecastMetrics
 from crowdenv.envs.forecasts import make_forecaster
 from crowdenv.envs.observation import build_space, rotation
 from crowdenv.sim.replay import PedestrianReplay
@@ -94,6 +95,12 @@ class CrowdNavEnv(gym.Env):
         self.observation_space = build_space(self.cfg)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.forecaster = make_forecaster(self.cfg.predictor, self.cfg.scene)
+        self._online = (
+            OnlineForecastMetrics(self.cfg.predictor.horizon)
+            if self.forecaster is not None and self.cfg.predictor.online_metrics
+            else None
+        )
+        self._online_step = -1
         self._worlds: dict[str, CrowdWorld] = {}
         self.world: CrowdWorld | None = None
         self.goal = np.zeros(2)
@@ -193,6 +200,9 @@ class CrowdNavEnv(gym.Env):
         self._t0 = self.world.time
         # the forecaster's noise comes from its own generator, derived from np_random
         self._forecast_rng = np.random.default_rng(self.np_random.integers(2**63))
+        if self._online is not None:
+            self._online.reset(int(self.np_random.integers(2**31)))
+        self._online_step = -1
         self._stats = EpisodeStats(self.cfg.intrusion_distance)
         self._steps = 0
         self._done = False
@@ -263,6 +273,8 @@ class CrowdNavEnv(gym.Env):
 
         goal_distance = math.hypot(self.goal[0] - after[0], self.goal[1] - after[1])
         self._update_now(after)
+        if self._online is not None:
+            self._online.reveal(self._now_step, world.replay)
         self._stats.record(math.hypot(after[0] - before[0], after[1] - before[1]), self._nearest)
         r = cfg.reward
         reward = r.progress * (self._goal_distance - goal_distance)
@@ -277,6 +289,8 @@ class CrowdNavEnv(gym.Env):
             reward += (self._nearest - r.discomfort_distance) * r.discomfort_scale * cfg.control_period
 
         self._done = terminated or truncated
+        if self._done and self._online is not None:
+            self._online.finish()
         info = self._info(success, collision, truncated, out_of_bounds)
         if contacts.pedestrians:
             replay = world.replay
@@ -289,11 +303,13 @@ class CrowdNavEnv(gym.Env):
                 out_of_bounds=out_of_bounds and not collision,
                 elapsed=world.time - self._t0,
             )
+            if self._online is not None:
+                info["episode_metrics"].update(self._online.values())
         return self._observe(), float(reward), terminated, truncated, info
 
     def _info(self, success: bool, collision: bool, timeout: bool, oob: bool) -> dict[str, Any]:
         assert self.world is not None
-        return {
+        info = {
             "is_success": bool(success),
             "collision": bool(collision),
             "timeout": bool(timeout),
@@ -302,6 +318,9 @@ class CrowdNavEnv(gym.Env):
             "goal_distance": self._goal_distance,  # [m] centre to goal
             "time": self.world.time,  # [s] in the recording
         }
+        if self._online is not None:
+            info.update(self._online.values())  # running forecast metrics of this episode
+        return info
 
     # --- observation -----------------------------------------------------------------------
     def _update_now(self, robot_position: np.ndarray | None = None) -> None:
@@ -387,7 +406,12 @@ class CrowdNavEnv(gym.Env):
         if self.forecaster is not None:
             p = cfg.predictor
             pred = np.zeros((K, p.horizon, p.num_samples, 2), dtype=np.float32)
-            pred[:n] = (self._forecast[rows] - origin.astype(np.float32)) @ rot.astype(np.float32)
+            seen = self._forecast[rows]
+            if self._online is not None and self._online_step != self._scene_step:
+                # score the forecasts of the pedestrians the robot observes, once revealed
+                self._online.add(self._scene_step, self._now_cols[chosen], seen)
+                self._online_step = self._scene_step
+            pred[:n] = (seen - origin.astype(np.float32)) @ rot.astype(np.float32)
             pred = _clip(pred, lim)
             obs["predictions"] = pred.reshape(-1)
             if p.summary:

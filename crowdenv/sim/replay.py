@@ -86,16 +86,21 @@ class PedestrianReplay:
         with the pedestrian's earliest valid position in the window (so the array stays finite).
         """
         lo = k - length + 1
-        steps = np.arange(lo, k + 1)
-        inside = (steps >= 0) & (steps < self.num_steps)
-        clipped = np.clip(steps, 0, self.num_steps - 1)
-        pos = self.positions[clipped[None, :], idx[:, None]]  # (n, length, 2)
-        valid = self.present[clipped[None, :], idx[:, None]] & inside[None, :]
+        if lo >= 0 and k < self.num_steps:
+            pos = self.positions[lo : k + 1, idx].transpose(1, 0, 2)  # (n, length, 2)
+            valid = self.present[lo : k + 1, idx].T
+        else:
+            steps = np.arange(lo, k + 1)
+            inside = (steps >= 0) & (steps < self.num_steps)
+            clipped = np.clip(steps, 0, self.num_steps - 1)
+            pos = self.positions[clipped[None, :], idx[:, None]]
+            valid = self.present[clipped[None, :], idx[:, None]] & inside[None, :]
+        if valid.all():
+            return pos, valid
         # a track has no gaps, so the valid entries are a suffix ending at k; pad the prefix
         first = np.argmax(valid, axis=1)
         pad = pos[np.arange(len(idx)), first]
-        pos = np.where(valid[..., None], pos, pad[:, None, :])
-        return pos, valid
+        return np.where(valid[..., None], pos, pad[:, None, :]), valid
 
     def future(self, idx: np.ndarray, k: int, length: int) -> tuple[np.ndarray, np.ndarray]:
         """Positions of pedestrians ``idx`` at steps ``k+1 .. k+length`` and their validity."""
