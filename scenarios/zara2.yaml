@@ -47,4 +47,6 @@ predictor:
   horizon: 12               # future steps, 0.4 s apart
   noise_std: 0.3            # [m/s] constant_velocity only: per-sample velocity noise
   online_metrics: true      # ADE/FDE/AMD/AMV of each forecast once the replay reveals its future
+  online_max_components: 1  # online AMD/AMV: one Gaussian per point (S = 20 is too few for a
+                            # stable multi-component BIC fit); up to 4 = the paper's full rule
   summary: false            # add per-step sample mean and covariance to the observation

@@ -88,6 +88,7 @@ class PredictorConfig:
     horizon: int  # future steps, 0.4 s apart
     noise_std: float  # [m/s] constant-velocity predictor: std of the per-sample velocity noise
     online_metrics: bool  # compute ADE/FDE/AMD/AMV of each forecast once its future is known
+    online_max_components: int  # GMM components the online AMD/AMV fit may use (BIC rule up to this)
     summary: bool  # add per-step mean and covariance of the samples to the observation
 
 
@@ -268,6 +269,8 @@ def validate(cfg: ScenarioConfig) -> None:
         _positive(getattr(obs, key), f"observation.{key}")
     if cfg.predictor.num_samples < 1:
         raise ValueError("predictor.num_samples: must be >= 1")
+    if not 1 <= cfg.predictor.online_max_components <= 4:
+        raise ValueError("predictor.online_max_components: must be between 1 and 4")
     if cfg.predictor.horizon < 1:
         raise ValueError("predictor.horizon: must be >= 1")
     if cfg.predictor.type == "social_implicit" and (

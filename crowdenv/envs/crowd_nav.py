@@ -96,7 +96,9 @@ class CrowdNavEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.forecaster = make_forecaster(self.cfg.predictor, self.cfg.scene)
         self._online = (
-            OnlineForecastMetrics(self.cfg.predictor.horizon)
+            OnlineForecastMetrics(
+                self.cfg.predictor.horizon, max_components=self.cfg.predictor.online_max_components
+            )
             if self.forecaster is not None and self.cfg.predictor.online_metrics
             else None
         )

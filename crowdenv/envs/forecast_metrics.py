@@ -11,6 +11,9 @@ Rules (tested):
   leaves the recording within the horizon is dropped from that forecast;
 * at the end of an episode, forecasts whose future is not yet fully revealed are dropped
   (counted in ``pred_dropped``), so no metric mixes horizons;
+* the GMM of each point may use up to ``predictor.online_max_components`` components (default 1:
+  with S = 20 samples a multi-component BIC fit is unstable, and one Gaussian is closed-form
+  fast); offline evaluation with S = 1000 uses the paper's full rule (up to 4);
 * matured forecasts are scored in batches of :data:`BATCH` (one vectorised call), and the rest at
   the episode end, so running values in ``info`` move in steps.
 
@@ -42,6 +45,7 @@ class _Pending:
 class OnlineForecastMetrics:
     horizon: int
     seed: int = 0
+    max_components: int = 1  # GMM components allowed in the AMD/AMV fit (BIC rule up to this)
     pending: list[_Pending] = field(default_factory=list)
     ready: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # (gt, samples)
     count: int = 0
@@ -54,7 +58,7 @@ class OnlineForecastMetrics:
 
     def reset(self, seed: int) -> None:
         """Forget everything; ``seed`` drives the GMM initialisation of this episode."""
-        self.__init__(self.horizon, seed)  # type: ignore[misc]
+        self.__init__(self.horizon, seed, self.max_components)  # type: ignore[misc]
 
     def add(self, step: int, columns: np.ndarray, samples: np.ndarray) -> None:
         """Keep a forecast made at ``step`` for replay ``columns``: samples (n, T, S, 2) [m]."""
@@ -95,7 +99,9 @@ class OnlineForecastMetrics:
             samples[i, :, : len(g)] = x.transpose(1, 0, 2, 3)
             mask[i, : len(g)] = True
         ade, fde, _ = per_sample_errors(gt, samples, mask)  # (A, S) each
-        result = amd_amv(gt, samples, mask=mask, seed=self.seed + self.count)
+        result = amd_amv(
+            gt, samples, mask=mask, seed=self.seed + self.count, max_components=self.max_components
+        )
         self._agents += len(ade)
         self._ade += float(ade.min(axis=1).sum())
         self._fde += float(fde.min(axis=1).sum())

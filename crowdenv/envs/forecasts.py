@@ -26,8 +26,14 @@ def make_forecaster(cfg: PredictorConfig, scene: str) -> Forecaster | None:
 
         return ConstantVelocityPredictor(noise_std=cfg.noise_std, horizon=cfg.horizon)
     if cfg.type == "social_implicit":
+        import torch
+
         from predictor import load_pretrained
 
+        # A 5.8K-parameter model gains nothing from intra-op threads, and with several env
+        # processes on few cores the thread pools fight (a 10x slow-down measured): vector
+        # envs parallelise across processes instead.
+        torch.set_num_threads(1)
         # weights trained with this scene held out, so forecasts never saw the test scene
         return load_pretrained(scene)
     raise ValueError(f"predictor.type: unknown predictor {cfg.type!r}")
