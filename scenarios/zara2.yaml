@@ -42,7 +42,7 @@ observation:
   position_limit: 50.0      # [m] relative positions clipped to +-50
   velocity_limit: 10.0      # [m/s]
 predictor:
-  type: constant_velocity   # social_implicit, constant_velocity or none (no predictions key)
+  type: social_implicit     # social_implicit, constant_velocity or none (no predictions key)
   num_samples: 20           # S sample trajectories per pedestrian
   horizon: 12               # future steps, 0.4 s apart
   noise_std: 0.3            # [m/s] constant_velocity only: per-sample velocity noise

@@ -144,3 +144,31 @@ def test_render_rgb_array() -> None:
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 3  # robot, people, goal are drawn
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_each_env_forecasts_with_its_scene_held_out(env_id: str) -> None:
+    env = gym.make(env_id)
+    scene = crowdenv.ENV_IDS[env_id]
+    assert env.unwrapped.cfg.predictor.type == "social_implicit"  # the default
+    assert env.unwrapped.forecaster.name == f"ours-{scene}"
+    obs, _ = env.reset(seed=0)
+    assert obs["predictions"].shape == (10 * 12 * 20 * 2,)
+
+
+def test_predictions_are_in_the_robot_frame() -> None:
+    # a noise-free constant-velocity forecast has a known answer: extrapolate the history
+    env = gym.make("CrowdNav-Univ-v0", predictor={"type": "constant_velocity", "noise_std": 0.0})
+    obs, _ = env.reset(seed=1)
+    for _ in range(3):
+        obs, *_ = env.step(np.array([0.5, 0.5]))
+    o = unflatten(obs, env.unwrapped.cfg)
+    n = int(o["pedestrian_mask"].sum())
+    assert n > 0
+    hist = o["history"][:n]  # robot frame, current position last
+    velocity = (hist[:, -1] - hist[:, -2]) / 0.4
+    steps = np.arange(1, 13)[None, :, None] * 0.4
+    expected = hist[:, -1][:, None, :] + velocity[:, None, :] * steps
+    got = o["predictions"][:n]  # (n, 12, S, 2)
+    np.testing.assert_allclose(got, np.repeat(expected[:, :, None, :], 20, axis=2), atol=1e-4)
+    np.testing.assert_allclose(o["pedestrians"][:n, :2], hist[:, -1], atol=1e-5)
