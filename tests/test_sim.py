@@ -25,8 +25,8 @@ def test_replay_grid_matches_the_file(replay: PedestrianReplay) -> None:
 
 
 def test_bodies_follow_the_recording(replay: PedestrianReplay) -> None:
-    # a huge robot speed disables the proximity culling, so every pedestrian is in the space
-    world = CrowdWorld(replay, robot_max_speed=1e4)
+    world = CrowdWorld(replay)
+    world.robot_max_speed = 1e4  # widens the proximity culling: every pedestrian is in the space
     k0 = int(np.argmax(replay.present.sum(axis=1)))  # the busiest moment
     world.reset(k0, (0.0, 0.0))
     checked = 0
