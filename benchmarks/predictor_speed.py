@@ -1,0 +1,71 @@
+"""Milliseconds per Social-Implicit forward pass on one CPU core.
+
+    python benchmarks/predictor_speed.py [--weights ours|official] [--repeats 500]
+
+One scene with N = 5, 20, 50 agents and S = 20 samples, through the environment's API
+(``Forecaster.predict``: absolute histories in, float32 positions out) and the bare model
+forward. Prints the parameter count and the median/p90 times [ms]. Target: < 1 ms for
+N = 20, S = 20 (the paper reports 1.7 ms on a GTX 1080 Ti).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+
+def _time(fn, repeats: int) -> tuple[float, float]:
+    for _ in range(max(repeats // 10, 10)):
+        fn()
+    ts = np.empty(repeats)
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts[i] = time.perf_counter() - t0
+    return float(np.median(ts) * 1e3), float(np.percentile(ts, 90) * 1e3)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--weights", choices=["ours", "official"], default="ours")
+    p.add_argument("--split", default="eth")
+    p.add_argument("--samples", type=int, default=20)
+    p.add_argument("--repeats", type=int, default=500)
+    a = p.parse_args(argv)
+    torch.set_num_threads(1)
+    from predictor.model import load_official, load_pretrained
+
+    fc = (load_pretrained if a.weights == "ours" else load_official)(a.split)
+    model = fc.model
+    print(f"Social-Implicit ({fc.name}, zones={model.zones}): "
+          f"{model.num_parameters()} parameters; 1 CPU thread, S = {a.samples}")
+    rng = np.random.default_rng(0)
+    report = {"parameters": model.num_parameters(), "zones": model.zones, "results": {}}
+    for n in (5, 20, 50):
+        # walkers at mixed speeds, so that several Social-Zones are in use
+        speed = rng.choice([0.0, 0.02, 0.3, 0.55], size=(n, 1, 1))  # [m/step]
+        hist = np.cumsum(np.abs(rng.normal(size=(n, 8, 2))) * speed, axis=1)
+        hist += rng.uniform(-8, 8, size=(n, 1, 2))
+        gen = np.random.default_rng(1)
+        api_med, api_p90 = _time(lambda h=hist, g=gen: fc.predict(h, a.samples, g), a.repeats)
+        rel = torch.from_numpy(np.diff(hist, axis=1, prepend=hist[:, :1])).float()[None]
+        noise = torch.randn(1, a.samples, 2)
+
+        def fwd(r=rel, e=noise) -> None:
+            with torch.no_grad():
+                model(r, noise=e)
+
+        fwd_med, fwd_p90 = _time(fwd, a.repeats)
+        report["results"][n] = {"predict_ms": api_med, "predict_p90_ms": api_p90,
+                                "forward_ms": fwd_med, "forward_p90_ms": fwd_p90}
+        print(f"N = {n:2d}: predict {api_med:.3f} ms (p90 {api_p90:.3f}), "
+              f"model forward {fwd_med:.3f} ms (p90 {fwd_p90:.3f})")
+    return report
+
+
+if __name__ == "__main__":
+    print(json.dumps(main(), indent=2))
