@@ -505,9 +505,12 @@ class Forecaster:
         with torch.no_grad():
             noise = torch.randn(1, s, 2, generator=gen, dtype=torch.float32)
             disp = self.model(torch.from_numpy(rel).float().unsqueeze(0), noise=noise)[0]
-            # (S, N, T_p, 2) displacements -> absolute positions; cumsum in float64 for accuracy
-            pos = np.cumsum(disp.numpy().astype(np.float64), axis=2) + h[None, :, -1:, :]
-        return np.ascontiguousarray(pos.transpose(1, 2, 0, 3), dtype=np.float32)
+        # (S, N, T_p, 2) displacements -> (N, T_p, S, 2) positions: a float32 cumulative sum
+        # from the last observed position (12 terms of < 10 m: error well below 1e-5 m)
+        out = np.ascontiguousarray(disp.numpy().transpose(1, 2, 0, 3))
+        np.cumsum(out, axis=1, out=out)
+        out += h[:, -1, None, None, :].astype(np.float32)
+        return out
 
     __call__ = predict
 
