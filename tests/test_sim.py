@@ -170,3 +170,18 @@ def test_walls_block_and_count_as_collision(replay: PedestrianReplay) -> None:
         if terminated:
             break
     assert info["collision"] and "collided_with" not in info
+
+
+def test_unicycle_kinematics(replay: PedestrianReplay) -> None:
+    env = CrowdNavEnv(
+        "eth", predictor="none", bounds_margin=20.0, robot={"kinematics": "unicycle"}
+    )
+    k, p = _quiet_spot(replay, 10)
+    env.reset(seed=0, options={"start_time": k * ANNOTATION_DT, "start": p, "goal": p + [0.0, 9.0]})
+    assert env.world.robot.angle == pytest.approx(np.pi / 2)  # starts facing the goal
+    obs, *_ = env.step(np.array([1.0, 0.0]))  # straight ahead at 1 m/s for 0.4 s
+    np.testing.assert_allclose(env.world.robot_position, p + [0.0, 0.4], atol=1e-9)
+    np.testing.assert_allclose(obs["robot"][:2], [1.0, 0.0], atol=1e-6)  # robot frame: forward
+    env.step(np.array([0.0, 1.0]))  # turn on the spot at max_angular_speed
+    assert env.world.robot.angle == pytest.approx(np.pi / 2 + 1.5708 * 0.4, abs=1e-6)
+    np.testing.assert_allclose(env.world.robot_position, p + [0.0, 0.4], atol=1e-9)
