@@ -1,0 +1,194 @@
+"""Shared pieces of the agents: env ids, the observation pipeline, YAML helpers.
+
+The observation pipeline is what a PPO policy sees of the env's Dict observation. It is fully
+described by a plain mapping (stored in every run's ``config.yml`` and in every shipped policy
+folder's ``config.yml``), so that evaluation rebuilds exactly what the policy was trained on:
+
+* ``predictor``: the env's ``predictor`` override (``type``, ``summary``, ...);
+* ``keys``: the observation entries kept (:class:`gymnasium.wrappers.FilterObservation`);
+* ``scales``: per-key multiplicative factors (:class:`ScaleObservation`), so that every input is
+  of order one for the MLP.
+
+The ``none`` ablation keeps the same keys and scales minus the two forecast summaries.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import yaml
+from gymnasium import spaces
+from gymnasium.wrappers import FilterObservation
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+AGENTS_DIR = REPO_ROOT / "agents"
+POLICIES_DIR = AGENTS_DIR / "policies"
+
+#: env id -> scene (mirrors ``crowdenv.registration.ENV_IDS``; kept here to avoid importing torch)
+SCENES: dict[str, str] = {
+    "CrowdNav-ETH-v0": "eth",
+    "CrowdNav-Hotel-v0": "hotel",
+    "CrowdNav-Univ-v0": "univ",
+    "CrowdNav-Zara1-v0": "zara1",
+    "CrowdNav-Zara2-v0": "zara2",
+}
+PREDICTORS = ("social_implicit", "constant_velocity", "none")
+
+BASE_KEYS = ("robot", "pedestrians", "pedestrian_mask")
+FORECAST_KEYS = ("prediction_mean", "prediction_cov")
+# robot: vx, vy [m/s], goal dx, dy [m] (/10), radius [m], preferred speed [m/s]
+ROBOT_SCALE = (1.0, 1.0, 0.1, 0.1, 1.0, 1.0)
+# pedestrian: dx, dy [m] (/5), vx, vy [m/s], radius [m]
+PEDESTRIAN_SCALE = (0.2, 0.2, 1.0, 1.0, 1.0)
+POSITION_SCALE = 0.2  # [1/m] forecast means
+COVARIANCE_SCALE = 0.5  # [1/m^2] forecast covariances
+
+
+def ensure_importable() -> None:
+    """Make ``import agents`` work here and in vector-env worker processes (scripts run by path)."""
+    root = str(REPO_ROOT)
+    if root not in sys.path:
+        sys.path.insert(0, root)
+    parts = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    if root not in parts:
+        os.environ["PYTHONPATH"] = os.pathsep.join([root, *parts])
+
+
+def scene_of(env_id: str) -> str:
+    """Scene name of a registered id (with or without the ``crowdenv:`` prefix)."""
+    bare = env_id.split(":")[-1]
+    if bare not in SCENES:
+        raise ValueError(f"unknown env id {env_id!r}; expected one of {sorted(SCENES)}")
+    return SCENES[bare]
+
+
+def pipeline_for(predictor: str) -> dict[str, Any]:
+    """The default observation pipeline for a PPO policy using forecasts from ``predictor``."""
+    if predictor not in PREDICTORS:
+        raise ValueError(f"predictor: expected one of {PREDICTORS}, got {predictor!r}")
+    keys = list(BASE_KEYS)
+    scales: dict[str, Any] = {"robot": list(ROBOT_SCALE), "pedestrians": list(PEDESTRIAN_SCALE)}
+    pred: dict[str, Any] = {"type": predictor}
+    if predictor != "none":
+        pred["summary"] = True
+        keys += list(FORECAST_KEYS)
+        scales["prediction_mean"] = POSITION_SCALE
+        scales["prediction_cov"] = COVARIANCE_SCALE
+    return {"predictor": pred, "keys": keys, "scales": scales}
+
+
+class ScaleObservation(gym.ObservationWrapper):
+    """Multiply Dict entries by fixed factors (a scalar, or a per-feature tuple tiled over the
+    entry); the Box bounds are scaled alike. Stateless, so training and evaluation agree."""
+
+    def __init__(self, env: gym.Env, scales: Mapping[str, Any]) -> None:
+        super().__init__(env)
+        assert isinstance(env.observation_space, spaces.Dict)
+        self._factors: dict[str, np.ndarray] = {}
+        entries = dict(env.observation_space.spaces)
+        for key, scale in scales.items():
+            box = entries[key]
+            assert isinstance(box, spaces.Box)
+            factor = np.asarray(scale, dtype=np.float32).reshape(-1)
+            if box.shape[0] % factor.size:
+                raise ValueError(f"scales[{key!r}]: {factor.size} factors do not tile {box.shape}")
+            factor = np.tile(factor, box.shape[0] // factor.size)
+            self._factors[key] = factor
+            entries[key] = spaces.Box(box.low * factor, box.high * factor, dtype=np.float32)
+        self.observation_space = spaces.Dict(entries)
+
+    def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        out = dict(observation)
+        for key, factor in self._factors.items():
+            out[key] = (observation[key] * factor).astype(np.float32)
+        return out
+
+
+def env_overrides(pipeline: Mapping[str, Any], window: str | None = None) -> dict[str, Any]:
+    """The ``config`` override for ``gym.make`` (predictor, and optionally the default window)."""
+    config: dict[str, Any] = {"predictor": dict(pipeline["predictor"])}
+    if window is not None:
+        config["window"] = window
+    return config
+
+
+def wrap_pipeline(env: gym.Env, pipeline: Mapping[str, Any]) -> gym.Env:
+    """Apply the pipeline's key filter and scaling to a made env."""
+    env = FilterObservation(env, list(pipeline["keys"]))
+    return ScaleObservation(env, pipeline["scales"])
+
+
+def make_env(
+    env_id: str,
+    pipeline: Mapping[str, Any],
+    window: str | None = None,
+    memo_forecasts: bool = False,
+    forecaster_path: str | Path | None = None,
+    **kwargs: Any,
+) -> gym.Env:
+    """One env with the observation pipeline (``window``: default reset window, train/eval;
+    ``memo_forecasts``: training-speed forecast memo, see :mod:`agents.forecast_cache`;
+    ``forecaster_path``: Social-Implicit weights to use instead of ``predictor/weights``)."""
+    import crowdenv  # noqa: F401  (registers the ids)
+
+    env = gym.make(env_id.split(":")[-1], config=env_overrides(pipeline, window), **kwargs)
+    if forecaster_path is not None:
+        use_forecaster_file(env, forecaster_path)
+    if memo_forecasts:
+        from agents.forecast_cache import memoise_forecasts
+
+        memoise_forecasts(env)
+    return wrap_pipeline(env, pipeline)
+
+
+def use_forecaster_file(env: gym.Env, path: str | Path) -> gym.Env:
+    """Replace the env's Social-Implicit forecaster by the weights in ``path``."""
+    from predictor import load_pretrained
+
+    base = env.unwrapped
+    base.forecaster = load_pretrained(base.cfg.scene, path=Path(path))  # type: ignore[attr-defined]
+    return env
+
+
+def env_factory(
+    env_id: str,
+    pipeline: Mapping[str, Any],
+    window: str | None = None,
+    memo_forecasts: bool = False,
+    forecaster_path: str | None = None,
+) -> Callable[[], gym.Env]:
+    """A picklable env constructor for vector envs (workers import ``agents``)."""
+
+    def _make() -> gym.Env:
+        return make_env(env_id, pipeline, window, memo_forecasts, forecaster_path)
+
+    return _make
+
+
+def weights_fingerprint(predictor: str, scene: str) -> dict[str, Any] | None:
+    """Path and sha256 of the Social-Implicit weights the env loads for ``scene`` (else None)."""
+    if predictor != "social_implicit":
+        return None
+    import hashlib
+
+    path = REPO_ROOT / "predictor" / "weights" / f"{scene}.pt"
+    if not path.is_file():
+        return {"path": str(path.relative_to(REPO_ROOT)), "sha256": None}
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    return {"path": str(path.relative_to(REPO_ROOT)), "sha256": digest}
+
+
+def load_yaml(path: str | Path) -> Any:
+    with open(path, encoding="utf-8") as f:
+        return yaml.safe_load(f)
+
+
+def save_yaml(data: Any, path: str | Path) -> None:
+    with open(path, "w", encoding="utf-8") as f:
+        yaml.safe_dump(data, f, sort_keys=False)

@@ -1,0 +1,264 @@
+"""Benchmark table: every policy on N fixed-seed episodes of each scene's evaluation windows.
+
+    python agents/evaluate.py                          # default policies, all scenes, 200 episodes
+    python agents/evaluate.py --scenes eth --episodes 50 --policies goal orca agents/policies/eth_none
+
+Policies: ``goal`` (straight at the goal), ``orca`` (ORCA, the robot taking full responsibility),
+and PPO policy folders (``model.zip`` + ``config.yml`` holding the observation pipeline it was
+trained with; a training run folder works too: its ``best_model.zip`` is used). By default: both
+baselines on every scene and every folder under ``agents/policies/`` on its own scene.
+
+Episode ``i`` uses ``reset(seed=seed + i, options={"window": "eval"})`` for every policy, so all
+policies face the same start times, starts and goals. Writes ``results.csv``, ``results.json`` and
+``results.md`` to ``--out`` and prints the markdown table. Rates come with Wilson 95 % intervals.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from agents.common import (  # noqa: E402
+    POLICIES_DIR,
+    REPO_ROOT,
+    SCENES,
+    ensure_importable,
+    load_yaml,
+    use_forecaster_file,
+    weights_fingerprint,
+    wrap_pipeline,
+)
+
+BASELINES = ("goal", "orca")
+SCENE_IDS = {scene: env_id for env_id, scene in SCENES.items()}
+PRED_COLUMNS = (("AMD", "pred_amd"), ("AMV", "pred_amv"), ("ADE", "pred_ade"), ("FDE", "pred_fde"))
+
+
+def policy_folders(root: Path = POLICIES_DIR) -> list[Path]:
+    """Shipped PPO policy folders (each with ``config.yml`` and ``model.zip``), sorted."""
+    if not root.is_dir():
+        return []
+    return sorted(p for p in root.iterdir() if (p / "config.yml").is_file() and (p / "model.zip").is_file())
+
+
+def _folder_model(folder: Path) -> Path:
+    for name in ("model.zip", "best_model.zip", "final_model.zip"):
+        if (folder / name).is_file():
+            return folder / name
+    raise FileNotFoundError(f"{folder}: no model.zip, best_model.zip or final_model.zip")
+
+
+def policy_label(spec: str) -> str:
+    """Row label of a policy spec."""
+    if spec == "goal":
+        return "goal-seeking"
+    if spec == "orca":
+        return "ORCA"
+    cfg = load_yaml(Path(spec) / "config.yml")
+    return f"PPO ({cfg['pipeline']['predictor']['type']})"
+
+
+def policy_scene(spec: str) -> str | None:
+    """The scene a PPO folder was trained on (``None`` for baselines: any scene)."""
+    if spec in BASELINES:
+        return None
+    return str(load_yaml(Path(spec) / "config.yml")["scene"])
+
+
+def build(spec: str, scene: str, rerun: Any = None) -> tuple[Any, Any]:
+    """(env, policy) for a spec on ``scene``; ``rerun``: a callable wrapping the raw env."""
+    import gymnasium as gym
+
+    import crowdenv  # noqa: F401
+
+    env_id = SCENE_IDS[scene]
+    if spec in BASELINES:
+        env = gym.make(env_id, predictor="none")
+        if rerun is not None:
+            env = rerun(env)
+        if spec == "goal":
+            from crowdenv.baselines import GoalSeekingPolicy
+
+            return env, GoalSeekingPolicy(env.unwrapped.cfg)
+        from agents.baselines import OrcaPolicy
+
+        return env, OrcaPolicy(env.unwrapped.cfg)
+    from stable_baselines3 import PPO
+
+    folder = Path(spec)
+    cfg = load_yaml(folder / "config.yml")
+    if cfg["scene"] != scene:
+        raise ValueError(f"{folder}: trained on {cfg['scene']!r}, not {scene!r}")
+    pipeline = cfg["pipeline"]
+    bundled = folder / "forecaster.pt"
+    trained_with = cfg.get("forecaster_weights")
+    now = weights_fingerprint(pipeline["predictor"]["type"], scene)
+    if not bundled.is_file() and trained_with and now and trained_with.get("sha256") != now.get("sha256"):
+        print(f"warning: {folder} was trained with {trained_with['path']} sha256 "
+              f"{str(trained_with.get('sha256'))[:12]}, the env now loads {str(now.get('sha256'))[:12]}",
+              file=sys.stderr)
+    env = gym.make(env_id, config={"predictor": dict(pipeline["predictor"])})
+    if bundled.is_file():  # the forecaster this policy was trained with
+        use_forecaster_file(env, bundled)
+    if rerun is not None:
+        env = rerun(env)
+    env = wrap_pipeline(env, pipeline)
+    model = PPO.load(_folder_model(folder), device="cpu")
+    if model.observation_space != env.observation_space:
+        raise ValueError(f"{folder}: the model's observation space differs from its pipeline's")
+    return env, model
+
+
+def evaluate(
+    specs: list[str],
+    scenes: list[str],
+    episodes: int,
+    seed: int,
+    rerun_path: Path | None = None,
+    rerun_episodes: int = 3,
+    log: Any = print,
+) -> list[dict[str, Any]]:
+    """One summary row per (scene, policy) that applies to the scene."""
+    from agents.metrics import run_episodes, summarize
+
+    rows = []
+    for scene in scenes:
+        for spec in specs:
+            trained = policy_scene(spec)
+            if trained is not None and trained != scene:
+                continue
+            label = policy_label(spec)
+            wrap = None
+            if rerun_path is not None:
+                single = len(specs) * len(scenes) == 1
+                wrap = _recorder(rerun_path, scene, label, rerun_episodes, single=single)
+            env, policy = build(spec, scene, wrap)
+            start = time.perf_counter()
+            results = run_episodes(env, policy, range(seed, seed + episodes), window="eval")
+            env.close()
+            wall = time.perf_counter() - start
+            row = {"scene": scene, "policy": label, "spec": spec, **summarize(results), "wall_s": wall}
+            row["extra_pred_keys"] = sorted({k for r in results for k in r if k.startswith("pred_")})
+            # per-episode outcomes (JSON only) for paired comparisons between rows
+            row["per_episode"] = {k: [int(r[k]) for r in results] for k in ("success", "collision")}
+            rows.append(row)
+            log(f"{scene:6s} {label:28s} success {row['success']:.3f} collision {row['collision']:.3f} "
+                f"timeout {row['timeout']:.3f} ({wall:.1f} s)")
+    return rows
+
+
+def _recorder(path: Path, scene: str, label: str, episodes: int, single: bool) -> Any:
+    """A function wrapping an env in ``crowdenv.wrappers.RerunRecorder`` (if that exists)."""
+    try:
+        from crowdenv.wrappers import RerunRecorder
+    except ImportError:  # pragma: no cover - the wrapper ships with crowdenv
+        print("warning: crowdenv.wrappers.RerunRecorder not available; --rerun ignored", file=sys.stderr)
+        return None
+    if single:
+        target = path
+    else:  # one file per (scene, policy): the recorder's entity paths are per env
+        tag = "".join(c if c.isalnum() else "_" for c in f"{scene}_{label}").strip("_")
+        target = path.with_name(f"{path.stem}_{tag}{path.suffix or '.rrd'}")
+    target.parent.mkdir(parents=True, exist_ok=True)
+
+    def wrap(env: Any) -> Any:
+        return RerunRecorder(env, target, application_id=f"crowdenv_eval_{scene}", max_episodes=episodes)
+
+    return wrap
+
+
+def _num(value: Any, digits: int = 2) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    return f"{value:.{digits}f}"
+
+
+def _rate(row: dict[str, Any], key: str) -> str:
+    return f"{row[key]:.2f} [{row[key + '_lo']:.2f}, {row[key + '_hi']:.2f}]"
+
+
+def markdown(rows: list[dict[str, Any]], episodes: int, seed: int) -> str:
+    """The results table (rates with Wilson 95 % intervals)."""
+    head = ("| scene | policy | success | collision | timeout | time to goal [s] | path [m] "
+            "| min dist [m] | intrusion | " + " | ".join(c for c, _ in PRED_COLUMNS) + " |")
+    lines = [head, "|" + "---|" * (9 + len(PRED_COLUMNS))]
+    for r in rows:
+        cells = [
+            r["scene"], r["policy"], _rate(r, "success"), _rate(r, "collision"), _rate(r, "timeout"),
+            _num(r["time_to_goal"], 1), _num(r["path_length"], 1), _num(r["min_distance"], 2),
+            _num(r["intrusion_ratio"], 2), *(_num(r.get(k), 2) for _, k in PRED_COLUMNS),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"{episodes} episodes per row (evaluation windows, seeds {seed}..{seed + episodes - 1}); "
+                 "rates with Wilson 95 % intervals; min dist between body surfaces (negative: overlap).")
+    return "\n".join(lines)
+
+
+def write(rows: list[dict[str, Any]], out: Path, episodes: int, seed: int, argv: list[str]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    fields = [k for k in rows[0] if k not in ("extra_pred_keys", "per_episode")] if rows else []
+    with open(out / "results.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in fields})
+    meta = {"episodes": episodes, "seed": seed, "command": "python agents/evaluate.py " + " ".join(argv)}
+    with open(out / "results.json", "w", encoding="utf-8") as f:
+        json.dump({**meta, "rows": rows}, f, indent=2, allow_nan=True)
+    (out / "results.md").write_text(markdown(rows, episodes, seed) + "\n", encoding="utf-8")
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--policies", nargs="+", default=None,
+                    help="goal, orca and/or PPO folders (default: goal orca agents/policies/*)")
+    ap.add_argument("--scenes", nargs="+", choices=sorted(SCENE_IDS), default=list(SCENE_IDS))
+    ap.add_argument("--episodes", type=int, default=200, help="episodes per policy and scene")
+    ap.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
+    ap.add_argument("--out", type=Path, default=REPO_ROOT / "runs" / "eval", help="results folder")
+    ap.add_argument("--rerun", type=Path, default=None, help="record episodes to this .rrd file")
+    ap.add_argument("--rerun-episodes", type=int, default=3, help="episodes recorded per row")
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    argv = sys.argv[1:] if argv is None else argv
+    args = parse_args(argv)
+    ensure_importable()
+    import torch
+
+    torch.set_num_threads(1)
+    specs = args.policies or [*BASELINES, *(str(p) for p in policy_folders())]
+    for spec in specs:
+        if spec not in BASELINES and not (Path(spec) / "config.yml").is_file():
+            raise SystemExit(f"--policies: {spec!r} is neither goal/orca nor a folder with config.yml")
+    start = time.perf_counter()
+    rows = evaluate(specs, args.scenes, args.episodes, args.seed, args.rerun, args.rerun_episodes,
+                    log=lambda m: print(m, file=sys.stderr, flush=True))
+    for r in rows:  # portable paths in the outputs
+        r["spec"] = _relative(r["spec"])
+    write(rows, args.out, args.episodes, args.seed, argv)
+    print(markdown(rows, args.episodes, args.seed))
+    wall = time.perf_counter() - start
+    print(f"\n{len(rows)} rows in {wall:.0f} s; results in {args.out}", file=sys.stderr)
+    return rows
+
+
+def _relative(spec: str) -> str:
+    try:
+        return str(Path(spec).resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        return spec
+
+
+if __name__ == "__main__":
+    main()

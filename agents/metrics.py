@@ -1,0 +1,66 @@
+"""Rollouts and the benchmark's aggregate metrics (rates with Wilson 95 % intervals, means)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+RATE_KEYS = ("success", "collision", "timeout", "out_of_bounds")
+# means over the episodes where the value is finite (time_to_goal: successful episodes only)
+MEAN_KEYS = ("time_to_goal", "path_length", "min_distance", "intrusion_ratio")
+# online prediction metrics, present once the env reports them (optional)
+PREDICTION_KEYS = ("pred_amd", "pred_amv", "pred_ade", "pred_fde")
+Z95 = 1.959963984540054
+
+
+def wilson_interval(successes: float, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion (95 % by default)."""
+    if n <= 0:
+        return (math.nan, math.nan)
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    lo = 0.0 if successes <= 0 else max(0.0, centre - half)
+    hi = 1.0 if successes >= n else min(1.0, centre + half)
+    return (lo, hi)
+
+
+def run_episodes(
+    env: gym.Env, policy: Any, seeds: Iterable[int], window: str = "eval"
+) -> list[dict[str, float]]:
+    """One episode per seed (``reset(seed=s, options={"window": window})``), deterministic
+    actions from ``policy.predict``; returns each episode's ``info["episode_metrics"]``."""
+    results = []
+    for seed in seeds:
+        obs, _ = env.reset(seed=int(seed), options={"window": window})
+        state, start = None, np.ones((1,), dtype=bool)
+        while True:
+            action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+            start = np.zeros((1,), dtype=bool)
+            obs, _, terminated, truncated, info = env.step(action)
+            if terminated or truncated:
+                results.append(dict(info["episode_metrics"]))
+                break
+    return results
+
+
+def summarize(results: Sequence[dict[str, float]]) -> dict[str, Any]:
+    """Aggregate episode metrics: ``<rate>`` with ``<rate>_lo``/``<rate>_hi`` (Wilson 95 %),
+    means of :data:`MEAN_KEYS` and of the prediction metrics found (``None`` when absent)."""
+    n = len(results)
+    out: dict[str, Any] = {"episodes": n}
+    for key in RATE_KEYS:
+        k = float(sum(r[key] for r in results))
+        lo, hi = wilson_interval(k, n)
+        out[key] = k / n if n else math.nan
+        out[f"{key}_lo"], out[f"{key}_hi"] = lo, hi
+    for key in MEAN_KEYS + PREDICTION_KEYS:
+        values = np.array([r[key] for r in results if key in r], dtype=np.float64)
+        finite = values[np.isfinite(values)]
+        out[key] = float(finite.mean()) if len(finite) else None
+    return out

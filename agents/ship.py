@@ -1,0 +1,65 @@
+"""Copy a training run's policy into ``agents/policies/<scene>_<predictor>/`` for evaluate.py.
+
+    python agents/ship.py runs/ppo/CrowdNav-ETH-v0_none_seed0            # best_model.zip
+    python agents/ship.py runs/ppo/CrowdNav-ETH-v0_none_seed0 --which final
+
+The folder gets ``model.zip``, ``config.yml`` (the run's config: pipeline, hyperparameters, seed,
+training figures, plus which checkpoint was shipped), ``evaluations.csv`` (the training curve) and,
+for Social-Implicit policies, ``forecaster.pt``: the weights it was trained with, which
+evaluate.py loads instead of ``predictor/weights/<scene>.pt`` (so retrained forecaster weights
+never silently change what a shipped policy sees).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from agents.common import POLICIES_DIR, REPO_ROOT, load_yaml, save_yaml, weights_fingerprint  # noqa: E402
+
+
+def ship(run: Path, which: str = "best", name: str | None = None, root: Path = POLICIES_DIR) -> Path:
+    """Copy ``run``'s ``<which>_model.zip`` and config into ``root/<name>``; returns the folder."""
+    cfg = load_yaml(run / "config.yml")
+    name = name or f"{cfg['scene']}_{cfg['pipeline']['predictor']['type']}"
+    dest = root / name
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(run / f"{which}_model.zip", dest / "model.zip")
+    shutil.copyfile(run / "evaluations.csv", dest / "evaluations.csv")
+    try:
+        source = str(run.resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        source = str(run)
+    cfg["shipped"] = {"from_run": source, "checkpoint": f"{which}_model.zip"}
+    trained_with = cfg.get("forecaster_weights") or {}
+    if (run / "forecaster.pt").is_file():  # the run's frozen copy
+        shutil.copyfile(run / "forecaster.pt", dest / "forecaster.pt")
+        cfg["shipped"]["forecaster"] = "forecaster.pt"
+    elif trained_with.get("sha256"):
+        # older runs: bundle the weights on disk only if they are still the ones trained with
+        now = weights_fingerprint(cfg["pipeline"]["predictor"]["type"], cfg["scene"])
+        if now and now["sha256"] == trained_with["sha256"]:
+            shutil.copyfile(REPO_ROOT / now["path"], dest / "forecaster.pt")
+            cfg["shipped"]["forecaster"] = "forecaster.pt"
+        else:
+            print(f"warning: {now and now['path']} changed since training; forecaster not bundled",
+                  file=sys.stderr)
+    save_yaml(cfg, dest / "config.yml")
+    return dest
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run", type=Path, help="training run folder")
+    ap.add_argument("--which", choices=("best", "final"), default="best")
+    ap.add_argument("--name", default=None, help="folder name (default <scene>_<predictor>)")
+    args = ap.parse_args(argv)
+    print(ship(args.run, args.which, args.name))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,213 @@
+"""Agents: PPO training smoke test (subprocess), evaluation, ORCA, intervals, shipped policies."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from agents.baselines.orca import OrcaParams, OrcaPolicy, orca_line  # noqa: E402
+from agents.common import BASE_KEYS, FORECAST_KEYS, make_env, pipeline_for  # noqa: E402
+from agents.metrics import summarize, wilson_interval  # noqa: E402
+
+POLICIES = ROOT / "agents" / "policies"
+
+
+# --- pure functions ----------------------------------------------------------------------------
+def test_wilson_interval_known_values() -> None:
+    lo, hi = wilson_interval(5, 10)
+    assert lo == pytest.approx(0.2366, abs=1e-4) and hi == pytest.approx(0.7634, abs=1e-4)
+    lo, hi = wilson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
+    lo, hi = wilson_interval(200, 200)
+    assert hi == 1.0 and lo == pytest.approx(0.9812, abs=1e-4)
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+
+
+def test_summarize_rates_means_and_optional_prediction_metrics() -> None:
+    base = {"success": 1.0, "collision": 0.0, "timeout": 0.0, "out_of_bounds": 0.0,
+            "time_to_goal": 10.0, "path_length": 9.0, "min_distance": 0.5, "intrusion_ratio": 0.1}
+    failed = {**base, "success": 0.0, "collision": 1.0, "time_to_goal": math.inf, "min_distance": -0.1}
+    s = summarize([base, failed])
+    assert s["success"] == 0.5 and s["collision"] == 0.5 and s["episodes"] == 2
+    assert s["time_to_goal"] == 10.0  # inf (failed episode) skipped
+    assert s["min_distance"] == pytest.approx(0.2)
+    assert s["pred_ade"] is None
+    s = summarize([{**base, "pred_ade": 0.4}, {**failed, "pred_ade": 0.6}])
+    assert s["pred_ade"] == pytest.approx(0.5)
+
+
+class _Cfg:
+    """The two config fields ORCA reads."""
+
+    class robot:  # noqa: N801
+        kinematics = "holonomic"
+        max_speed = 1.0
+
+    control_period = 0.4
+
+
+def _obs(peds: list[list[float]], goal: tuple[float, float] = (8.0, 0.0)) -> dict[str, np.ndarray]:
+    k = 10
+    p = np.zeros((k, 5), dtype=np.float32)
+    mask = np.zeros(k, dtype=np.float32)
+    for i, row in enumerate(peds):
+        p[i] = row
+        mask[i] = 1.0
+    robot = np.array([1.0, 0.0, goal[0], goal[1], 0.3, 1.0], dtype=np.float32)
+    return {"robot": robot, "pedestrians": p.reshape(-1), "pedestrian_mask": mask}
+
+
+def test_orca_goes_straight_without_pedestrians() -> None:
+    action, _ = OrcaPolicy(_Cfg()).predict(_obs([]))
+    np.testing.assert_allclose(action, [1.0, 0.0], atol=1e-6)
+
+
+def test_orca_avoids_an_oncoming_pedestrian() -> None:
+    # someone 3 m ahead, slightly left, walking at us at 1 m/s: ORCA must not keep heading at them
+    action, _ = OrcaPolicy(_Cfg(), OrcaParams(time_horizon=3.0, safety_margin=0.1)).predict(
+        _obs([[3.0, 0.1, -1.0, 0.0, 0.3]])
+    )
+    assert np.linalg.norm(action) <= 1.0 + 1e-6
+    assert action[1] < -0.2, "should sidestep to the right, away from the pedestrian"
+    # the chosen velocity lies on the allowed side of that pedestrian's half-plane
+    (px, py), (dx, dy) = orca_line((3.0, 0.1), (2.0, 0.0), (1.0, 0.0), 0.7, 3.0, 0.4)
+    assert dx * (py - action[1]) - dy * (px - action[0]) <= 1e-6
+
+
+def test_orca_batched_matches_single() -> None:
+    pol = OrcaPolicy(_Cfg())
+    a = _obs([[2.0, 0.5, -0.5, 0.0, 0.3], [1.5, -1.0, 0.0, 0.8, 0.3]])
+    b = _obs([[4.0, -0.2, -1.2, 0.1, 0.3]], goal=(3.0, 4.0))
+    batch = {k: np.stack([a[k], b[k]]) for k in a}
+    out, _ = pol.predict(batch)
+    np.testing.assert_allclose(out[0], pol.predict(a)[0], atol=1e-6)
+    np.testing.assert_allclose(out[1], pol.predict(b)[0], atol=1e-6)
+
+
+def test_memo_forecaster_reuses_the_first_draw() -> None:
+    from agents.forecast_cache import MemoForecaster
+
+    class Counting:
+        calls = 0
+
+        def predict(self, histories: np.ndarray, num_samples: int, rng: np.random.Generator) -> np.ndarray:
+            self.calls += 1
+            return rng.normal(size=(len(histories), 12, num_samples, 2)).astype(np.float32)
+
+    inner = Counting()
+    memo = MemoForecaster(inner)
+    h = np.arange(32, dtype=np.float64).reshape(2, 8, 2)
+    rng = np.random.default_rng(0)
+    a = memo.predict(h, 5, rng)
+    b = memo.predict(h.copy(), 5, rng)
+    assert inner.calls == 1 and np.array_equal(a, b) and not a.flags.writeable
+    memo.predict(h + 1.0, 5, rng)
+    assert inner.calls == 2 and memo.hits == 1 and memo.misses == 2
+
+
+# --- with the real data ---------------------------------------------------------------------------
+@pytest.mark.usefixtures("real_data")
+def test_pipelines_differ_only_by_the_forecast_inputs() -> None:
+    with_forecast = make_env("CrowdNav-ETH-v0", pipeline_for("constant_velocity"))
+    without = make_env("CrowdNav-ETH-v0", pipeline_for("none"))
+    assert set(without.observation_space.spaces) == set(BASE_KEYS)
+    assert set(with_forecast.observation_space.spaces) == set(BASE_KEYS) | set(FORECAST_KEYS)
+    obs_f, _ = with_forecast.reset(seed=3)
+    obs_n, _ = without.reset(seed=3)
+    for key in BASE_KEYS:
+        np.testing.assert_array_equal(obs_f[key], obs_n[key])
+    assert with_forecast.observation_space.contains(obs_f)
+    assert without.observation_space.contains(obs_n)
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
+    return env
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
+def test_train_ppo_smoke(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    cmd = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "512", "--n-envs", "2",
+           "--predictor", "constant_velocity", "--seed", "3", "--eval-freq", "512", "--eval-episodes", "2",
+           "--out", str(out), "--no-progress", "--rerun"]
+    proc = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for name in ("config.yml", "evaluations.csv", "best_model.zip", "final_model.zip", "train_log",
+                 "curves.rrd"):
+        assert (out / name).is_file(), name
+    import yaml
+
+    cfg = yaml.safe_load((out / "config.yml").read_text())
+    assert cfg["seed"] == 3 and cfg["env_id"] == "CrowdNav-ETH-v0"
+    assert cfg["pipeline"]["predictor"]["type"] == "constant_velocity"
+    assert "n_steps" in cfg["hyperparams"] and cfg["env_config"]["scene"] == "eth"
+    assert cfg["result"]["env_steps"] >= 512 and cfg["result"]["env_steps_per_s"] > 0
+    with open(out / "evaluations.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rows and all(0.0 <= float(r["success"]) <= 1.0 for r in rows)
+    assert "env steps/s" in (out / "train_log").read_text()
+
+
+def _specs() -> list[str]:
+    from agents.evaluate import policy_folders
+
+    return ["goal", "orca", *(str(p) for p in policy_folders())]
+
+
+@pytest.mark.usefixtures("real_data")
+def test_shipped_policies_exist_for_eth_with_and_without_forecasts() -> None:
+    import yaml
+
+    kinds = set()
+    for folder in POLICIES.iterdir():
+        if (folder / "config.yml").is_file():
+            cfg = yaml.safe_load((folder / "config.yml").read_text())
+            assert (folder / "model.zip").is_file()
+            if cfg["scene"] == "eth":
+                kinds.add(cfg["pipeline"]["predictor"]["type"])
+    assert "none" in kinds and kinds - {"none"}, kinds
+
+
+@pytest.mark.usefixtures("real_data")
+def test_evaluate_few_episodes_writes_tables(tmp_path: Path) -> None:
+    from agents.evaluate import main
+
+    rows = main(["--scenes", "eth", "--episodes", "3", "--out", str(tmp_path), "--policies", *_specs()])
+    assert len(rows) == len(_specs())
+    assert {r["policy"] for r in rows} >= {"goal-seeking", "ORCA", "PPO (none)"}
+    for r in rows:
+        assert r["episodes"] == 3
+        assert abs(r["success"] + r["collision"] + r["timeout"] + r["out_of_bounds"] - 1.0) < 1e-9
+        assert r["collision_lo"] <= r["collision"] <= r["collision_hi"]
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert len(data["rows"]) == len(rows)
+    assert (tmp_path / "results.csv").is_file()
+    assert "| eth | ORCA |" in (tmp_path / "results.md").read_text()
+
+
+@pytest.mark.usefixtures("real_data")
+def test_evaluation_is_reproducible_under_a_fixed_seed() -> None:
+    from agents.evaluate import evaluate
+
+    def run(seed: int) -> list[dict]:
+        rows = evaluate(_specs(), ["eth"], 4, seed, log=lambda m: None)
+        return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+    first, second = run(11), run(11)
+    assert first == second
+    assert run(12) != first
