@@ -185,3 +185,19 @@ def test_unicycle_kinematics(replay: PedestrianReplay) -> None:
     env.step(np.array([0.0, 1.0]))  # turn on the spot at max_angular_speed
     assert env.world.robot.angle == pytest.approx(np.pi / 2 + 1.5708 * 0.4, abs=1e-6)
     np.testing.assert_allclose(env.world.robot_position, p + [0.0, 0.4], atol=1e-9)
+
+
+def test_history_padding_modes() -> None:
+    from crowdenv.data import Recording
+
+    rec = Recording(
+        "walk", np.arange(3), np.zeros(3, dtype=np.int64), np.array([[0.0, 0.0], [0.4, 0.0], [0.8, 0.0]])
+    )
+    rp = PedestrianReplay.from_recording(rec)
+    first, valid = rp.history(np.array([0]), 2, 5)
+    assert valid.tolist() == [[False, False, True, True, True]]
+    np.testing.assert_allclose(first[0, :, 0], [0.0, 0.0, 0.0, 0.4, 0.8])
+    back, _ = rp.history(np.array([0]), 2, 5, pad="extrapolate")
+    np.testing.assert_allclose(back[0, :, 0], [-0.8, -0.4, 0.0, 0.4, 0.8])
+    single, _ = rp.history(np.array([0]), 0, 3, pad="extrapolate")
+    np.testing.assert_allclose(single[0, :, 0], [0.0, 0.0, 0.0])

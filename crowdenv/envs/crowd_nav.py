@@ -347,8 +347,12 @@ class CrowdNavEnv(gym.Env):
         replay = self.world.replay
         columns = np.flatnonzero(replay.present[k])
         self._scene_cols = columns
+        # the forecaster sees tracks shorter than 8 frames continued backwards at their first
+        # observed velocity (padding with the first position reads as "stood still, then
+        # walked" and doubled Social-Implicit's ADE on such agents); the observation's own
+        # history keeps the first-position padding and its mask
         self._scene_hist, self._scene_valid = replay.history(
-            columns, k, max(self.cfg.observation.history_steps, 8)
+            columns, k, max(self.cfg.observation.history_steps, 8), pad="extrapolate"
         )
         self._scene_step = k
         p = self.cfg.predictor
@@ -371,11 +375,7 @@ class CrowdNavEnv(gym.Env):
             inside = inside[np.argpartition(self._now_d2[inside], K - 1)[:K]]
         chosen = inside[np.argsort(self._now_d2[inside], kind="stable")]
         n = len(chosen)
-        if self.forecaster is None:
-            hist, hist_valid = self.world.replay.history(self._now_cols[chosen], self._now_step, H)
-        else:
-            rows = np.searchsorted(self._scene_cols, self._now_cols[chosen])
-            hist, hist_valid = self._scene_hist[rows, -H:], self._scene_valid[rows, -H:]
+        hist, hist_valid = self.world.replay.history(self._now_cols[chosen], self._now_step, H)
         vel = (hist[:, -1] - hist[:, -2]) / ANNOTATION_DT
 
         peds = np.zeros((K, 5), dtype=np.float32)
@@ -408,7 +408,7 @@ class CrowdNavEnv(gym.Env):
         if self.forecaster is not None:
             p = cfg.predictor
             pred = np.zeros((K, p.horizon, p.num_samples, 2), dtype=np.float32)
-            seen = self._forecast[rows]
+            seen = self._forecast[np.searchsorted(self._scene_cols, self._now_cols[chosen])]
             if self._online is not None and self._online_step != self._scene_step:
                 # score the forecasts of the pedestrians the robot observes, once revealed
                 self._online.add(self._scene_step, self._now_cols[chosen], seen)

@@ -79,11 +79,15 @@ class PedestrianReplay:
         p = self.positions[k, idx] * (1 - frac) + self.positions[k + 1, idx] * frac
         return idx, p
 
-    def history(self, idx: np.ndarray, k: int, length: int) -> tuple[np.ndarray, np.ndarray]:
+    def history(
+        self, idx: np.ndarray, k: int, length: int, pad: str = "first"
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Positions of pedestrians ``idx`` at steps ``k-length+1 .. k`` and their validity.
 
-        Returns (positions (n, length, 2) [m], valid (n, length) bool); invalid entries are padded
-        with the pedestrian's earliest valid position in the window (so the array stays finite).
+        Returns (positions (n, length, 2) [m], valid (n, length) bool). Steps before a track
+        starts are padded (so the array stays finite): ``pad="first"`` repeats the earliest
+        observed position; ``pad="extrapolate"`` continues the first observed velocity backwards
+        (constant-velocity fallback; the first position again for a single observed frame).
         """
         lo = k - length + 1
         if lo >= 0 and k < self.num_steps:
@@ -98,9 +102,18 @@ class PedestrianReplay:
         if valid.all():
             return pos, valid
         # a track has no gaps, so the valid entries are a suffix ending at k; pad the prefix
+        rows = np.arange(len(idx))
         first = np.argmax(valid, axis=1)
-        pad = pos[np.arange(len(idx)), first]
-        return np.where(valid[..., None], pos, pad[:, None, :]), valid
+        start = pos[rows, first]  # (n, 2)
+        fill = np.broadcast_to(start[:, None, :], pos.shape)
+        if pad == "extrapolate":
+            second = np.minimum(first + 1, length - 1)
+            step = np.where((first + 1 < length)[:, None], pos[rows, second] - start, 0.0)
+            back = (first[:, None] - np.arange(length)[None, :])[..., None]  # steps before start
+            fill = start[:, None, :] - back * step[:, None, :]
+        elif pad != "first":
+            raise ValueError(f"pad must be 'first' or 'extrapolate', got {pad!r}")
+        return np.where(valid[..., None], pos, fill), valid
 
     def future(self, idx: np.ndarray, k: int, length: int) -> tuple[np.ndarray, np.ndarray]:
         """Positions of pedestrians ``idx`` at steps ``k+1 .. k+length`` and their validity."""
