@@ -82,12 +82,3 @@ def rotation(heading: float) -> np.ndarray:
     """2x2 matrix taking world-frame vectors (as row vectors, ``v @ R``) into the robot frame."""
     c, s = np.cos(heading), np.sin(heading)
     return np.array([[c, -s], [s, c]])
-
-
-def nearest(rel: np.ndarray, k: int, sensing_range: float) -> np.ndarray:
-    """Indices into ``rel`` (n, 2) of the up-to-``k`` nearest within ``sensing_range``, nearest first."""
-    d2 = np.einsum("ij,ij->i", rel, rel)
-    inside = np.flatnonzero(d2 <= sensing_range * sensing_range)
-    if len(inside) > k:
-        inside = inside[np.argpartition(d2[inside], k - 1)[:k]]
-    return inside[np.argsort(d2[inside], kind="stable")]
