@@ -43,11 +43,8 @@ _EVAL_VERSION = 1
 
 
 def _metric_functions() -> tuple[Callable, Callable, str]:
-    """(best-of-N, per-scene AMD/AMV/KDE, source): predictor.metrics, or a fallback."""
-    try:
-        from predictor.metrics import amd_amv, best_of_n_ade_fde, kde_nll
-    except ImportError:
-        return _bon_batched_fallback, _scene_dist_fallback, "fallback (1-Gaussian AMD/AMV)"
+    """(best-of-N, per-scene AMD/AMV/KDE, source), all from :mod:`predictor.metrics`."""
+    from predictor.metrics import amd_amv, best_of_n_ade_fde, kde_nll
 
     def scene_dist(
         gt: np.ndarray, samples: np.ndarray, mask: np.ndarray, seed: int
@@ -57,66 +54,6 @@ def _metric_functions() -> tuple[Callable, Callable, str]:
         return np.asarray(r.scene_amd), np.asarray(r.scene_amv), kde
 
     return best_of_n_ade_fde, scene_dist, "predictor.metrics"
-
-
-# ---------------------------------------------------------------- straightforward fallbacks
-def _bon_fallback(gt: np.ndarray, samples: np.ndarray) -> tuple[float, float]:
-    d = np.linalg.norm(samples - gt[:, :, None], axis=-1)  # (T, N, S)
-    return float(d.mean(0).min(-1).mean()), float(d[-1].min(-1).mean())
-
-
-def _bon_batched_fallback(
-    gt: np.ndarray, samples: np.ndarray, mask: np.ndarray
-) -> tuple[float, float]:
-    g = np.concatenate([gt[i][:, mask[i]] for i in range(len(gt))], axis=1)
-    s = np.concatenate([samples[i][:, mask[i]] for i in range(len(gt))], axis=1)
-    return _bon_fallback(g, s)
-
-
-def _scene_dist_fallback(
-    gt: np.ndarray, samples: np.ndarray, mask: np.ndarray, seed: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per scene: mean md, max eigenvalue of the mean covariance (1 Gaussian), KDE NLL."""
-    amd, amv, kde = [], [], []
-    for i in range(len(gt)):
-        g, s = gt[i][:, mask[i]], samples[i][:, mask[i]]
-        md_sum, _, n = _amd_sums_fallback(g, s, seed)
-        c = s - s.mean(2, keepdims=True)
-        cov = np.einsum("tnsi,tnsj->tnij", c, c) / max(s.shape[2] - 1, 1)
-        amd.append(md_sum / n)
-        amv.append(float(np.linalg.eigvalsh(cov.mean((0, 1)))[-1]))
-        kde.append(_kde_fallback(g, s))
-    return np.array(amd), np.array(amv), np.array(kde)
-
-
-def _amd_sums_fallback(gt: np.ndarray, samples: np.ndarray, seed: int) -> tuple[float, float, int]:
-    """Single-Gaussian AMD/AMV: Mahalanobis distance to the sample mean/covariance."""
-    del seed
-    mu = samples.mean(2)  # (T, N, 2)
-    c = samples - mu[:, :, None]
-    cov = np.einsum("tnsi,tnsj->tnij", c, c) / max(samples.shape[2] - 1, 1)
-    cov = cov + 1e-6 * np.eye(2)
-    diff = gt - mu
-    md = np.sqrt(np.einsum("tni,tnij,tnj->tn", diff, np.linalg.inv(cov), diff))
-    ev = np.linalg.eigvalsh(cov)[..., -1]
-    return float(md.sum()), float(ev.sum()), int(md.size)
-
-
-def _kde_fallback(gt: np.ndarray, samples: np.ndarray, clip: float = -20.0) -> float:
-    """Gaussian KDE (Scott bandwidth, as scipy.stats.gaussian_kde) NLL, log-pdf clipped."""
-    t, n, s, _ = samples.shape
-    x = samples.reshape(t * n, s, 2)
-    g = gt.reshape(t * n, 1, 2)
-    factor = s ** (-1.0 / 6.0)
-    c = x - x.mean(1, keepdims=True)
-    cov = np.einsum("psi,psj->pij", c, c) / max(s - 1, 1) * factor**2 + 1e-9 * np.eye(2)
-    inv = np.linalg.inv(cov)
-    d = g - x
-    q = np.einsum("psi,pij,psj->ps", d, inv, d)
-    logn = -0.5 * q - np.log(2 * np.pi) - 0.5 * np.log(np.linalg.det(cov))[:, None]
-    m = logn.max(1, keepdims=True)
-    lp = (m[:, 0] + np.log(np.exp(logn - m).sum(1))) - np.log(s)
-    return float(-np.clip(lp, clip, None).mean())
 
 
 # ------------------------------------------------------------------------------ sampling
