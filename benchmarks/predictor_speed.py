@@ -4,8 +4,10 @@
 
 One scene with N = 5, 20, 50 agents and S = 20 samples, through the environment's API
 (``Forecaster.predict``: absolute histories in, float32 positions out) and the bare model
-forward. Prints the parameter count and the median/p90 times [ms]. Target: < 1 ms for
-N = 20, S = 20 (the paper reports 1.7 ms on a GTX 1080 Ti).
+forward (torch, batched matmul implementation: the reference the numpy/numba sampler behind
+``predict`` is compared with in the same run). Prints the parameter count, the median/p90
+times [ms] and the ratios. Target: < 1 ms for N = 20, S = 20 (the paper reports 1.7 ms on a
+GTX 1080 Ti).
 """
 
 from __future__ import annotations
@@ -63,7 +65,8 @@ def main(argv: list[str] | None = None) -> dict:
         report["results"][n] = {"predict_ms": api_med, "predict_p90_ms": api_p90,
                                 "forward_ms": fwd_med, "forward_p90_ms": fwd_p90}
         print(f"N = {n:2d}: predict {api_med:.3f} ms (p90 {api_p90:.3f}), "
-              f"model forward {fwd_med:.3f} ms (p90 {fwd_p90:.3f})")
+              f"model forward {fwd_med:.3f} ms (p90 {fwd_p90:.3f}); predict "
+              f"{fwd_med / api_med:.1f}x faster than the forward, {1.0 / api_med:.1f}x under 1 ms")
     return report
 
 

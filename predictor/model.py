@@ -189,8 +189,6 @@ class SocialImplicit(nn.Module):
             zone = zone_of(obs_rel, self.zones)
         zone = zone.clamp(0, z_count - 1)
         if not torch.is_grad_enabled():
-            if b == 1 and bool(mask.all()):
-                return self._forward_single(obs_rel[0], noise[0], zone[0]).unsqueeze(0)
             return self._forward_matmul(obs_rel, mask, noise, zone)
         return self._forward_conv(obs_rel, mask, noise, zone)
 
@@ -322,68 +320,6 @@ class SocialImplicit(nn.Module):
         self._mat_cache = (key, mats, sigmas)
         return mats
 
-    def _forward_single(
-        self, rel: torch.Tensor, noise: torch.Tensor, zone: torch.Tensor
-    ) -> torch.Tensor:
-        """One scene without padding (the environment's case): rel (N, T_o, P), noise (K, P),
-        zone (N,) -> (K, N, T_p, P). Same maths as :meth:`_forward_matmul`."""
-        n = rel.shape[0]
-        k = noise.shape[0]
-        p, t, tp = self.p, self.t_obs, self.t_pred
-        f = p * t
-        w1, b1, w2, b2 = (m.to(rel.dtype) for m in self.column_matrices())
-        sig = self._sigma_values()
-        counts = torch.bincount(zone, minlength=self.num_zones).tolist()
-        if counts[0] == n:
-            order = None
-            x = rel.transpose(1, 2).reshape(n, f)
-        else:
-            order = torch.argsort(zone, stable=True)
-            x = rel[order].transpose(1, 2).reshape(n, f)
-        eps = noise.to(rel.dtype).repeat_interleave(t, dim=1).unsqueeze(1)  # (K, 1, 16)
-        zs = [z for z, c in enumerate(counts) if c > 0]
-        if len(zs) == 1:
-            z = zs[0]
-            xin = x + sig[z] * eps  # (K, N, 16)
-            xp = F.pad(xin, (0, 0, 1, 1))  # zero columns at the scene's edges
-            x3 = torch.cat([xp[:, :-2], xp[:, 1:-1], xp[:, 2:]], dim=2)
-            y = torch.addmm(b1[z], x3.view(k * n, 3 * f), w1[z]).view(k, n, 4 * f)
-            hg = F.relu(y[..., :f]) + y[..., f : 2 * f]
-            hl = F.relu(y[..., 2 * f : 3 * f]) + y[..., 3 * f :]
-            hp = F.pad(hg, (0, 0, 1, 1))
-            h3 = torch.cat([hp[:, :-2], hp[:, 1:-1], hp[:, 2:], hl], dim=2)
-            out = torch.addmm(b2[z], h3.view(k * n, 4 * f), w2[z]).view(k, n, tp, p)
-        else:
-            # one padded block per non-empty zone, all zones in one batched matmul
-            cz = [counts[z] for z in zs]
-            lmax = max(cz)
-            nz = len(zs)
-            zi = torch.tensor(zs)
-            cnt = torch.tensor(cz)
-            starts = torch.cumsum(cnt, 0) - cnt
-            bz = torch.repeat_interleave(torch.arange(nz), cnt)  # block of each sorted agent
-            pos = torch.arange(n) - torch.repeat_interleave(starts, cnt) + 1  # column (1-based)
-            blocks = x.new_zeros(nz, lmax + 2, f)
-            blocks[bz, pos] = x
-            cm = x.new_zeros(nz, 1, lmax + 2, 1)
-            cm[bz, 0, pos] = 1.0
-            sg = x.new_tensor([sig[z] for z in zs]).view(nz, 1, 1, 1)
-            xin = (blocks.unsqueeze(1) + sg * eps.unsqueeze(0)) * cm  # (Z', K, L+2, 16)
-            x3 = torch.cat([xin[:, :, :-2], xin[:, :, 1:-1], xin[:, :, 2:]], dim=3)
-            y = torch.baddbmm(
-                b1[zi].unsqueeze(1), x3.view(nz, k * lmax, 3 * f), w1[zi]
-            ).view(nz, k, lmax, 4 * f)
-            hg = (F.relu(y[..., :f]) + y[..., f : 2 * f]) * cm[:, :, 1:-1]
-            hl = F.relu(y[..., 2 * f : 3 * f]) + y[..., 3 * f :]
-            hp = F.pad(hg, (0, 0, 1, 1))
-            h3 = torch.cat([hp[:, :, :-2], hp[:, :, 1:-1], hp[:, :, 2:], hl], dim=3)
-            o = torch.baddbmm(b2[zi].unsqueeze(1), h3.view(nz, k * lmax, 4 * f), w2[zi])
-            o = o.view(nz, k, lmax, tp * p)
-            out = o[bz, :, pos - 1].transpose(0, 1).reshape(k, n, tp, p)
-        if order is not None:
-            out = out[:, torch.argsort(order)]
-        return out
-
     def _sigma_values(self) -> list[float]:
         """noise_w * sigma of every zone as floats (cached with the column matrices)."""
         self.column_matrices()
@@ -447,34 +383,27 @@ def displacements_to_positions(disp: torch.Tensor, last_pos: torch.Tensor) -> to
 
 
 # --------------------------------------------------------------------------- inference API
-def _as_generator(rng: object) -> torch.Generator:
-    """A torch generator from a numpy Generator, a torch Generator, an int seed or None."""
-    import numpy as np
-
-    if isinstance(rng, torch.Generator):
-        return rng
-    if isinstance(rng, np.random.Generator):
-        return torch.Generator().manual_seed(int(rng.integers(0, 2**63 - 1)))
-    if rng is None:
-        return torch.Generator().manual_seed(int(torch.seed() % (2**63 - 1)))
-    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
-        return torch.Generator().manual_seed(int(rng))
-    raise ValueError(
-        f"rng must be a numpy.random.Generator, torch.Generator, int seed or None, got {type(rng)}"
-    )
-
-
 class Forecaster:
     """Sample future positions of N agents with a Social-Implicit model (float32, CPU).
 
     ``predict(histories, num_samples, rng)`` takes absolute histories (N, 8, 2) [m], 0.4 s
     apart (last row = current position) and returns (N, 12, S, 2) float32 positions [m] at
     0.4 s, ..., 4.8 s ahead. All N agents form one scene (they interact in the global stream).
+    The noise is drawn from ``rng`` (a numpy Generator, a torch Generator or an int seed).
+    Sampling runs in numpy (:class:`predictor.sampler.SceneSampler`) on a snapshot of the
+    weights taken here: call :meth:`refresh` after changing the model's parameters.
     """
 
     def __init__(self, model: SocialImplicit, *, name: str = "social-implicit") -> None:
         self.model = model.float().eval()
         self.name = name
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Re-read the model's weights (after training or calibrating it further)."""
+        from predictor.sampler import SceneSampler
+
+        self._sampler = SceneSampler(self.model)
 
     @property
     def obs_len(self) -> int:
@@ -491,28 +420,35 @@ class Forecaster:
         t_obs = self.model.t_obs
         if h.ndim != 3 or h.shape[1:] != (t_obs, 2):
             raise ValueError(f"histories must have shape (N, {t_obs}, 2), got {h.shape}")
-        if not np.all(np.isfinite(h)):
+        if not np.isfinite(h).all():
             raise ValueError("histories contain NaN or inf")
         if isinstance(num_samples, bool) or int(num_samples) != num_samples or num_samples < 1:
             raise ValueError(f"num_samples must be a positive integer, got {num_samples!r}")
         s = int(num_samples)
-        gen = _as_generator(rng)
-        n = h.shape[0]
-        if n == 0:
+        eps = standard_normal_noise(rng, s)
+        if h.shape[0] == 0:
             return np.zeros((0, self.model.t_pred, s, 2), dtype=np.float32)
-        rel = np.zeros_like(h)
-        rel[:, 1:] = h[:, 1:] - h[:, :-1]
-        with torch.no_grad():
-            noise = torch.randn(1, s, 2, generator=gen, dtype=torch.float32)
-            disp = self.model(torch.from_numpy(rel).float().unsqueeze(0), noise=noise)[0]
-        # (S, N, T_p, 2) displacements -> (N, T_p, S, 2) positions: a float32 cumulative sum
-        # from the last observed position (12 terms of < 10 m: error well below 1e-5 m)
-        out = np.ascontiguousarray(disp.numpy().transpose(1, 2, 0, 3))
-        np.cumsum(out, axis=1, out=out)
-        out += h[:, -1, None, None, :].astype(np.float32)
-        return out
+        rel = np.zeros(h.shape, dtype=np.float32)
+        np.subtract(h[:, 1:], h[:, :-1], out=rel[:, 1:], casting="same_kind")
+        return self._sampler.sample(rel, eps, h[:, -1])
 
     __call__ = predict
+
+
+def standard_normal_noise(rng: object, num_samples: int) -> "np.ndarray":  # noqa: F821, UP037
+    """(S, 2) float32 standard-normal noise, one 2-vector per sample, from ``rng``: a numpy
+    Generator, a torch Generator, an int seed, or ``None`` (fresh entropy)."""
+    import numpy as np
+
+    if isinstance(rng, np.random.Generator):
+        return rng.standard_normal((num_samples, 2), dtype=np.float32)
+    if isinstance(rng, torch.Generator):
+        return torch.randn(num_samples, 2, generator=rng, dtype=torch.float32).numpy()
+    if rng is None or (isinstance(rng, (int, np.integer)) and not isinstance(rng, bool)):
+        return np.random.default_rng(rng).standard_normal((num_samples, 2), dtype=np.float32)
+    raise ValueError(
+        f"rng must be a numpy.random.Generator, torch.Generator, int seed or None, got {type(rng)}"
+    )
 
 
 def predict_samples(

@@ -198,6 +198,31 @@ def test_forecaster_rejects_bad_input(bad: np.ndarray, match: str) -> None:
         _forecaster().predict(bad, 3, 0)
 
 
+@pytest.mark.parametrize("use_numba", [True, False])
+@pytest.mark.parametrize("zones", ["paper", "reference"])
+@pytest.mark.parametrize("n", [1, 2, 3, 9, 40])
+def test_forecaster_matches_plain_model(zones: str, n: int, use_numba: bool, monkeypatch) -> None:
+    """The numpy/numba sampler (noise factored out of layer 1, cumulative sum folded into
+    layer 2) gives the plain transcription's positions, in every zone mix and scene size."""
+    import predictor.sampler
+
+    monkeypatch.setattr(predictor.sampler, "USE_NUMBA", use_numba)
+    m = _random_model(zones, seed=n)
+    rel = _scene(n, n).numpy()
+    hist = np.cumsum(rel, axis=1) + np.array([3.0, -2.0])
+    gen = torch.Generator().manual_seed(11)
+    out = Forecaster(m).predict(hist, 6, gen)  # float32
+    eps = torch.randn(6, 2, generator=torch.Generator().manual_seed(11)).double()
+    h64 = torch.from_numpy(hist)
+    rel64 = torch.zeros_like(h64)
+    rel64[:, 1:] = h64[:, 1:] - h64[:, :-1]
+    with torch.no_grad():
+        disp = _plain_forward(m.double(), rel64, eps)
+    ref = torch.cumsum(disp, dim=-2) + h64[:, -1][None, :, None]
+    ref = ref.numpy().transpose(1, 2, 0, 3)  # (N, 12, S, 2)
+    np.testing.assert_allclose(out, ref, rtol=1e-5, atol=1e-4 * (1.0 + np.abs(ref).max()))
+
+
 def test_forecaster_rejects_bad_sample_count_and_rng() -> None:
     h = np.zeros((2, 8, 2))
     with pytest.raises(ValueError, match="num_samples"):

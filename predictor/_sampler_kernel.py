@@ -1,0 +1,53 @@
+"""numba kernels of :class:`predictor.sampler.SceneSampler`: the per-(agent, sample) parts
+around layer 2's matrix product (which stays with BLAS).
+
+``layer2_inputs`` fuses the noise addition, both ReLU branches and the neighbour columns into
+one pass; ``scatter_positions`` writes layer 2's (L, S, T_p * 2) output in the (N, T_p, S, 2)
+layout plus each agent's origin. numpy needs ~15 operations on (L, S, 64) temporaries and a
+strided transpose for the same (several times slower at the env's sizes). Compiled on first
+use and cached on disk (``cache=True``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, fastmath=True, boundscheck=False)
+def layer2_inputs(a: np.ndarray, noise: np.ndarray, kind: np.ndarray) -> np.ndarray:
+    """Layer-1 outputs without noise ``a`` (L, 4f), noise part per neighbour type ``noise``
+    (4, S, 4f) and types ``kind`` (L,) -> layer-2 inputs (L, S, 4f): global features of the
+    left, own and right columns, then the local features."""
+    length, four_f = a.shape
+    f = four_f // 4
+    s = noise.shape[1]
+    zero = np.float32(0.0)
+    h = np.zeros((length, s, four_f), dtype=np.float32)
+    for n in range(length):
+        an = a[n]
+        nz = noise[kind[n]]
+        for k in range(s):
+            e = nz[k]
+            for j in range(f):
+                g = max(an[j] + e[j], zero) + an[f + j] + e[f + j]
+                h[n, k, f + j] = g
+                if n + 1 < length:
+                    h[n + 1, k, j] = g  # left neighbour of agent n + 1
+                if n > 0:
+                    h[n - 1, k, 2 * f + j] = g  # right neighbour of agent n - 1
+                h[n, k, 3 * f + j] = max(an[2 * f + j] + e[2 * f + j], zero) + an[3 * f + j] + e[3 * f + j]
+    return h
+
+
+@njit(cache=True, fastmath=True, boundscheck=False)
+def scatter_positions(o: np.ndarray, origin: np.ndarray, rows: np.ndarray, out: np.ndarray) -> None:
+    """``out[rows[n], t, k] = origin[n] + o[n, k, 2t:2t+2]`` for o (L, S, T_p * 2)."""
+    length, s, m = o.shape
+    for n in range(length):
+        r = rows[n]
+        ox, oy = origin[n, 0], origin[n, 1]
+        for t in range(m // 2):
+            for k in range(s):
+                out[r, t, k, 0] = o[n, k, 2 * t] + ox
+                out[r, t, k, 1] = o[n, k, 2 * t + 1] + oy

@@ -1,0 +1,138 @@
+"""Fast numpy sampling of one scene with a Social-Implicit model (inference only).
+
+The environment forecasts the whole scene every 0.4 s, so this is its hot path. It computes
+the same maths as :meth:`SocialImplicit.forward` (tested against it) with three rewrites:
+
+* **Noise factored out of layer 1.** The noise ``sigma * eps_k`` is one 2-vector per sample,
+  shared by every agent and observed step, and layer 1 is affine, so its noise part is
+  ``eps_k @ G[type]`` with ``G`` (2, 64) summed off the layer-1 matrix; ``type`` says which of
+  the agent's neighbour columns exist (interior, first, last or only agent). Layer 1 then runs
+  once per agent instead of once per (agent, sample): 24x fewer multiply-adds.
+* **Cumulative sum folded into layer 2.** Positions are the cumulative sum of the predicted
+  displacements, a linear map, so layer 2's matrix is multiplied by it once.
+* **numpy throughout**: the per-call overhead of ~30 small torch operations was most of the
+  cost at the env's sizes (N <= 100 agents, S = 20).
+
+Shapes: relative histories ``rel`` (N, T_o, 2) [m per 0.4 s], noise ``eps`` (S, 2) standard
+normal, zones (N,); output (N, T_p, S, 2) float32 positions [m] relative to the last observed
+position.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from predictor.model import DT, ZONE_EDGES, SocialImplicit
+
+# neighbour-column types of an agent inside its zone's sub-scene
+_INTERIOR, _FIRST, _LAST, _ONLY = 0, 1, 2, 3
+
+
+class SceneSampler:
+    """Snapshot of a model's weights as numpy matrices, and the sampling maths.
+
+    The snapshot is taken at construction: build a new one after changing the model.
+    """
+
+    def __init__(self, model: SocialImplicit) -> None:
+        w1, b1, w2, b2 = (m.detach().double().numpy() for m in model.column_matrices())
+        self.t_obs, self.t_pred, self.p = model.t_obs, model.t_pred, model.p
+        self.zones = model.zones
+        f = self.p * self.t_obs
+        self.sigmas = np.array(model._sigma_values(), dtype=np.float64)  # noise_w * sigma, per zone
+        self.w1 = w1.astype(np.float32)  # (Z, 3f, 4f)
+        self.b1 = b1.astype(np.float32)  # (Z, 4f)
+        # layer 2 followed by the cumulative sum over the T_p output steps ((t, p) columns)
+        tp, p = self.t_pred, self.p
+        cum = np.kron(np.triu(np.ones((tp, tp))), np.eye(p))  # (tp*p, tp*p): out_t = sum_{t'<=t}
+        self.w2 = (w2 @ cum).astype(np.float32)  # (Z, 4f, tp*p)
+        self.b2 = (b2 @ cum).astype(np.float32)
+        # noise part of layer 1 per neighbour type: rows of W1 for column j, summed over t
+        g = w1.reshape(-1, 3, p, self.t_obs, 4 * f).sum(axis=3)  # (Z, 3 columns, P, 4f)
+        self.noise_basis = np.stack(
+            [g.sum(1), g[:, 1] + g[:, 2], g[:, 0] + g[:, 1], g[:, 1]], axis=1
+        ).astype(np.float32)  # (Z, 4 types, P, 4f)
+
+    def zone_of(self, rel: np.ndarray) -> np.ndarray:
+        """Zone index (N,) of each agent, as :func:`predictor.model.zone_of`."""
+        if self.zones == "reference":
+            return np.zeros(rel.shape[0], dtype=np.int64)
+        speed = np.sqrt((rel * rel).sum(-1)).max(-1) / np.float32(DT)  # [m/s]
+        return np.searchsorted(np.asarray(ZONE_EDGES, dtype=rel.dtype), speed, side="right")
+
+    def sample(self, rel: np.ndarray, eps: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        """Positions (N, T_p, S, 2) float32 [m]: ``origin`` (N, 2) [m] (each agent's last
+        observed position) plus the predicted cumulative displacements."""
+        n, s = rel.shape[0], eps.shape[0]
+        out = np.empty((n, self.t_pred, s, self.p), dtype=np.float32)
+        if n == 0:
+            return out
+        x = np.ascontiguousarray(rel.transpose(0, 2, 1), dtype=np.float32).reshape(n, -1)
+        eps = np.asarray(eps, dtype=np.float32)
+        origin = np.asarray(origin, dtype=np.float32)
+        zone = self.zone_of(rel)
+        kernels = _kernels()
+        for z in np.unique(zone) if self.zones != "reference" else (0,):
+            # the zone's sub-scene, in scene order
+            idx = np.flatnonzero(zone == z) if self.zones != "reference" else np.arange(n)
+            a, noise, kind = self._layer1(x[idx] if len(idx) < n else x, eps, int(z))
+            if kernels is not None:
+                h3 = kernels.layer2_inputs(a, noise, kind)
+            else:
+                h3 = self._layer2_inputs(a, noise, kind)
+            o = (h3.reshape(-1, h3.shape[-1]) @ self.w2[z]).reshape(len(idx), s, -1)
+            o += self.b2[z]
+            if kernels is not None:
+                kernels.scatter_positions(o, origin[idx], idx, out)
+            else:
+                o = o.reshape(len(idx), s, self.t_pred, self.p) + origin[idx, None, None, :]
+                out[idx] = o.transpose(0, 2, 1, 3)
+        return out
+
+    def _layer1(self, x: np.ndarray, eps: np.ndarray, z: int) -> tuple[np.ndarray, ...]:
+        """Sub-scene inputs x (L, f) in (p, t) order -> layer-1 outputs without the noise
+        (L, 4f), their noise part per neighbour type (4, S, 4f) and each agent's type (L,)."""
+        length, f = x.shape
+        zero = np.zeros((1, f), dtype=np.float32)
+        x3 = np.concatenate(
+            [np.concatenate([zero, x[:-1]]), x, np.concatenate([x[1:], zero])], axis=1
+        )
+        a = x3 @ self.w1[z] + self.b1[z]
+        kind = np.full(length, _INTERIOR)
+        if length == 1:
+            kind[0] = _ONLY
+        else:
+            kind[0], kind[-1] = _FIRST, _LAST
+        noise = np.float32(self.sigmas[z]) * (eps @ self.noise_basis[z])
+        return a, noise, kind
+
+    @staticmethod
+    def _layer2_inputs(a: np.ndarray, noise: np.ndarray, kind: np.ndarray) -> np.ndarray:
+        """numpy version of the kernel's first half: layer-2 inputs (L, S, 4f)."""
+        length, four_f = a.shape
+        f = four_f // 4
+        y = a[:, None, :] + noise[kind]  # (L, S, 4f)
+        hg = np.maximum(y[..., :f], 0.0)
+        hg += y[..., f : 2 * f]
+        h3 = np.empty((length, noise.shape[1], four_f), dtype=np.float32)
+        h3[:, :, f : 2 * f] = hg
+        h3[0, :, :f] = 0.0
+        h3[1:, :, :f] = hg[:-1]
+        h3[-1, :, 2 * f : 3 * f] = 0.0
+        h3[:-1, :, 2 * f : 3 * f] = hg[1:]
+        np.maximum(y[..., 2 * f : 3 * f], 0.0, out=h3[..., 3 * f :])
+        h3[..., 3 * f :] += y[..., 3 * f :]
+        return h3
+
+
+USE_NUMBA = True  # False selects the numpy path (tests compare the two)
+
+
+def _kernels():  # the numba kernels module, or None (disabled or numba missing)
+    if not USE_NUMBA:
+        return None
+    try:
+        from predictor import _sampler_kernel
+    except ImportError:
+        return None
+    return _sampler_kernel
