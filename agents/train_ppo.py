@@ -25,6 +25,7 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -62,6 +63,37 @@ def load_hyperparams(env_id: str, path: Path = HYPERPARAMS) -> dict[str, Any]:
         else:
             params[key] = value
     return params
+
+
+def linear_schedule(initial: float) -> Callable[[float], float]:
+    """SB3 schedule falling linearly from ``initial`` (start of training) to 0 (end)."""
+
+    def schedule(progress_remaining: float) -> float:
+        return progress_remaining * initial
+
+    return schedule
+
+
+SCHEDULED_KEYS = ("learning_rate", "clip_range")
+
+
+def resolve_schedules(ppo_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """PPO arguments with rl-zoo style ``"lin_<value>"`` strings turned into linear schedules
+    (so a longer run anneals over its whole budget); other strings are an error naming the key."""
+    out = dict(ppo_kwargs)
+    for key in SCHEDULED_KEYS:
+        value = out.get(key)
+        if not isinstance(value, str):
+            continue
+        try:
+            if not value.startswith("lin_"):
+                raise ValueError
+            out[key] = linear_schedule(float(value[4:]))
+        except ValueError:
+            raise ValueError(
+                f"hyperparameter {key!r}: expected a number or 'lin_<number>', got {value!r}"
+            ) from None
+    return out
 
 
 def default_predictor(scene: str) -> str:
@@ -178,7 +210,9 @@ def main(argv: list[str] | None = None) -> Path:
     fns = [env_factory(f"crowdenv:{env_id}", pipeline, "train", memo, bundled) for _ in range(n_envs)]
     vec = SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
     vec = VecMonitor(vec)
-    model = PPO(hp["policy"], vec, seed=args.seed, verbose=0, device="cpu", **ppo_kwargs)
+    model = PPO(
+        hp["policy"], vec, seed=args.seed, verbose=0, device="cpu", **resolve_schedules(ppo_kwargs)
+    )
     rerun_path = out / "curves.rrd" if args.rerun else None
     callback = EvalOnWindows(
         make_env(env_id, pipeline, "eval", memo, bundled),

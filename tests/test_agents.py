@@ -138,6 +138,19 @@ def _env() -> dict[str, str]:
     return env
 
 
+def test_linear_schedules_from_hyperparams() -> None:
+    from agents.train_ppo import load_hyperparams, resolve_schedules
+
+    kw = resolve_schedules({"learning_rate": "lin_3.0e-4", "clip_range": 0.2, "n_steps": 512})
+    assert kw["learning_rate"](1.0) == pytest.approx(3e-4)
+    assert kw["learning_rate"](0.25) == pytest.approx(7.5e-5)
+    assert kw["clip_range"] == 0.2 and kw["n_steps"] == 512
+    with pytest.raises(ValueError, match="'clip_range'"):
+        resolve_schedules({"clip_range": "cosine_0.2"})
+    hp = load_hyperparams("CrowdNav-ETH-v0")  # the shipped file resolves
+    assert callable(resolve_schedules(hp)["learning_rate"])
+
+
 @pytest.mark.slow
 @pytest.mark.usefixtures("real_data")
 def test_train_ppo_smoke(tmp_path: Path) -> None:

@@ -8,7 +8,7 @@ default:
   n_steps: 512            # per env, per rollout
   batch_size: 256
   n_epochs: 5
-  learning_rate: 3.0e-4
+  learning_rate: lin_3.0e-4  # linear decay to 0 over the run (rl-zoo "lin_" syntax)
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
