@@ -486,7 +486,7 @@ def load_pretrained(split: str, *, path: object = None) -> Forecaster:
     if not p.is_file():
         raise FileNotFoundError(
             f"no trained weights at {p}; train with `python -m predictor.train --split {split} "
-            f"--optimizer adam --lr 0.01 --ship`"
+            f"--optimizer adam --lr 0.002 --rotate-all --zones reference --ship`"
         )
     ck = torch.load(p, map_location="cpu", weights_only=True)
     cfg = json.loads(ck["config"])
