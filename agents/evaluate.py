@@ -63,7 +63,7 @@ def policy_label(spec: str) -> str:
     if spec == "orca":
         return "ORCA"
     cfg = load_yaml(Path(spec) / "config.yml")
-    return f"PPO ({cfg['pipeline']['predictor']['type']})"
+    return f"PPO ({cfg['pipeline']['predictor']['type']}, seed {cfg['seed']})"
 
 
 def policy_scene(spec: str) -> str | None:

@@ -1,7 +1,11 @@
 """Copy a training run's policy into ``agents/policies/<scene>_<predictor>/`` for evaluate.py.
 
-    python agents/ship.py runs/ppo/CrowdNav-ETH-v0_none_seed0            # best_model.zip
-    python agents/ship.py runs/ppo/CrowdNav-ETH-v0_none_seed0 --which final
+    python agents/ship.py runs/ppo/CrowdNav-ETH-v0_none_seed0            # final_model.zip
+    python agents/ship.py runs/ppo/CrowdNav-ETH-v0_none_seed0 --which best
+
+The final model is the default: the best one is picked on evaluation-window episodes, so
+reporting it on the same windows would be optimistic (and with the linearly decaying learning
+rate the final model is the converged one).
 
 The folder gets ``model.zip``, ``config.yml`` (the run's config: pipeline, hyperparameters, seed,
 training figures, plus which checkpoint was shipped), ``evaluations.csv`` (the training curve) and,
@@ -22,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from agents.common import POLICIES_DIR, REPO_ROOT, load_yaml, save_yaml, weights_fingerprint  # noqa: E402
 
 
-def ship(run: Path, which: str = "best", name: str | None = None, root: Path = POLICIES_DIR) -> Path:
+def ship(run: Path, which: str = "final", name: str | None = None, root: Path = POLICIES_DIR) -> Path:
     """Copy ``run``'s ``<which>_model.zip`` and config into ``root/<name>``; returns the folder."""
     cfg = load_yaml(run / "config.yml")
     name = name or f"{cfg['scene']}_{cfg['pipeline']['predictor']['type']}"
@@ -55,7 +59,7 @@ def ship(run: Path, which: str = "best", name: str | None = None, root: Path = P
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", type=Path, help="training run folder")
-    ap.add_argument("--which", choices=("best", "final"), default="best")
+    ap.add_argument("--which", choices=("best", "final"), default="final")
     ap.add_argument("--name", default=None, help="folder name (default <scene>_<predictor>)")
     args = ap.parse_args(argv)
     print(ship(args.run, args.which, args.name))

@@ -138,6 +138,24 @@ def _env() -> dict[str, str]:
     return env
 
 
+def test_exact_mcnemar_known_values() -> None:
+    from agents.compare import compare, mcnemar_exact
+
+    assert mcnemar_exact([1] * 6, [0] * 6) == (6, 0, pytest.approx(2 * 0.5**6))
+    assert mcnemar_exact([1, 0, 1, 1], [1, 0, 1, 1]) == (0, 0, 1.0)  # no discordant pair
+    assert mcnemar_exact([1, 0], [0, 1])[2] == 1.0
+    # 10 discordant pairs split 8/2: p = 2 * P(X <= 2), X ~ Bin(10, 1/2) = 2 * 56 / 1024
+    a = [1] * 8 + [0] * 2 + [1] * 5
+    b = [0] * 8 + [1] * 2 + [1] * 5
+    assert mcnemar_exact(a, b)[2] == pytest.approx(112 / 1024)
+    rows = {"A": {"per_episode": {"collision": a, "success": b}},
+            "B": {"per_episode": {"collision": b, "success": a}}}
+    r = compare(rows, ["A"], ["B"])
+    assert r["collision"]["only_a"] == 8 and r["success"]["only_b"] == 8
+    with pytest.raises(ValueError, match="as many"):
+        compare(rows, ["A", "B"], ["B"])
+
+
 def test_linear_schedules_from_hyperparams() -> None:
     from agents.train_ppo import load_hyperparams, resolve_schedules
 
@@ -202,7 +220,7 @@ def test_evaluate_few_episodes_writes_tables(tmp_path: Path) -> None:
 
     rows = main(["--scenes", "eth", "--episodes", "3", "--out", str(tmp_path), "--policies", *_specs()])
     assert len(rows) == len(_specs())
-    assert {r["policy"] for r in rows} >= {"goal-seeking", "ORCA", "PPO (none)"}
+    assert {r["policy"] for r in rows} >= {"goal-seeking", "ORCA", "PPO (none, seed 0)"}
     for r in rows:
         assert r["episodes"] == 3
         assert abs(r["success"] + r["collision"] + r["timeout"] + r["out_of_bounds"] - 1.0) < 1e-9

@@ -1,0 +1,103 @@
+"""Paired comparisons of evaluation rows: exact McNemar tests on the same episodes.
+
+    python agents/compare.py                                   # runs/eval/results.json, ETH
+    python agents/compare.py --a "PPO (social_implicit, seed 0)" "PPO (social_implicit, seed 1)" \
+        --b "PPO (none, seed 0)" "PPO (none, seed 1)"
+
+Every row of ``agents/evaluate.py`` ran the same episodes (episode i = ``reset(seed=i)`` on the
+evaluation windows), so two rows can be compared episode by episode: the exact McNemar test
+counts the discordant episodes (A collided and B did not, and the reverse) and asks how likely so
+lopsided a split is if A and B were equally likely to collide. With several rows per side
+(seeds), row k of A is paired with row k of B and the pairs are pooled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+OUTCOMES = ("collision", "success")
+
+
+def mcnemar_exact(a: Sequence[int], b: Sequence[int]) -> tuple[int, int, float]:
+    """(A-only count, B-only count, two-sided exact p) for paired 0/1 outcomes ``a``, ``b``."""
+    if len(a) != len(b):
+        raise ValueError(f"paired outcomes need equal lengths, got {len(a)} and {len(b)}")
+    only_a = sum(1 for x, y in zip(a, b, strict=True) if x and not y)
+    only_b = sum(1 for x, y in zip(a, b, strict=True) if y and not x)
+    n = only_a + only_b
+    if n == 0:
+        return 0, 0, 1.0
+    tail = sum(math.comb(n, i) for i in range(min(only_a, only_b) + 1)) / 2.0**n
+    return only_a, only_b, min(1.0, 2.0 * tail)
+
+
+def pooled(rows: dict[str, dict], labels: Sequence[str], outcome: str) -> list[int]:
+    """The outcomes of ``labels``' rows, concatenated in order (each row's episodes in order)."""
+    out: list[int] = []
+    for label in labels:
+        if label not in rows:
+            raise KeyError(f"no row {label!r} in the results; rows: {sorted(rows)}")
+        out += rows[label]["per_episode"][outcome]
+    return out
+
+
+def compare(rows: dict[str, dict], a: Sequence[str], b: Sequence[str]) -> dict[str, dict]:
+    """Rates and McNemar tests of A vs B for every outcome."""
+    if len(a) != len(b):
+        raise ValueError(f"--a and --b need as many rows each, got {len(a)} and {len(b)}")
+    result = {}
+    for outcome in OUTCOMES:
+        xa, xb = pooled(rows, a, outcome), pooled(rows, b, outcome)
+        only_a, only_b, p = mcnemar_exact(xa, xb)
+        result[outcome] = {"a": sum(xa) / len(xa), "b": sum(xb) / len(xb), "only_a": only_a,
+                           "only_b": only_b, "p": p, "pairs": len(xa)}
+    return result
+
+
+def load_rows(path: Path, scene: str) -> dict[str, dict]:
+    data = json.loads(path.read_text())
+    rows = data["rows"] if isinstance(data, dict) else data
+    return {r["policy"]: r for r in rows if r["scene"] == scene}
+
+
+def _fmt_p(p: float) -> str:
+    return "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
+
+
+def main(argv: list[str] | None = None) -> str:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--results", type=Path, default=Path("runs/eval/results.json"))
+    ap.add_argument("--scene", default="eth")
+    ap.add_argument("--a", nargs="+", default=None, help="row label(s) of side A")
+    ap.add_argument("--b", nargs="+", action="append", default=None,
+                    help="row label(s) of side B (repeat --b for several comparisons)")
+    args = ap.parse_args(argv)
+    rows = load_rows(args.results, args.scene)
+    if args.a is None:  # default: every forecast PPO row against everything else
+        ppo_si = [k for k in rows if k.startswith("PPO (social_implicit")]
+        args.a = ppo_si[:1]
+    if args.b is None:
+        args.b = [[k] for k in rows if k not in args.a]
+    lines = [f"| comparison ({args.scene}) | collision | success |", "|---|---|---|"]
+    for b in args.b:
+        r = compare(rows, args.a, b)
+        c, s = r["collision"], r["success"]
+        lines.append(
+            f"| {' + '.join(args.a)} vs {' + '.join(b)} ({c['pairs']} paired episodes) | "
+            f"{c['a']:.3f} vs {c['b']:.3f}, {_fmt_p(c['p'])} | {s['a']:.3f} vs {s['b']:.3f}, "
+            f"{_fmt_p(s['p'])} |"
+        )
+    text = "\n".join(lines)
+    print(text)
+    return text
+
+
+if __name__ == "__main__":
+    main()
