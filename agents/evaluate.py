@@ -63,7 +63,12 @@ def policy_label(spec: str) -> str:
     if spec == "orca":
         return "ORCA"
     cfg = load_yaml(Path(spec) / "config.yml")
-    return f"PPO ({cfg['pipeline']['predictor']['type']}, seed {cfg['seed']})"
+    label = f"PPO ({cfg['pipeline']['predictor']['type']}, seed {cfg['seed']}"
+    from agents.train_ppo import load_hyperparams
+
+    if int(cfg["timesteps"]) != int(load_hyperparams(cfg["env_id"])["n_timesteps"]):
+        label += f", {int(cfg['timesteps']) // 1000}k steps"  # not the default budget
+    return label + ")"
 
 
 def policy_scene(spec: str) -> str | None:

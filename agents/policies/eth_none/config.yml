@@ -12,7 +12,7 @@ hyperparams:
   n_steps: 512
   batch_size: 256
   n_epochs: 5
-  learning_rate: 0.0003
+  learning_rate: lin_3.0e-4
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
@@ -53,12 +53,13 @@ cli:
   seed: 0
   n_envs: null
   predictor: none
-  out: null
+  out: runs/ppo2/eth_none_seed0
   eval_freq: null
   eval_episodes: null
   memo_forecasts: auto
+  forecaster_weights: null
   hyperparams: /work/main/agents/hyperparams/ppo.yml
-  no_progress: false
+  no_progress: true
   rerun: false
 env_config:
   scene: eth
@@ -119,14 +120,14 @@ env_config:
   extra: {}
 result:
   env_steps: 800768
-  wall_s: 1247.8
-  eval_s: 73.2
-  env_steps_per_s: 641.8
-  env_steps_per_s_excluding_eval: 681.8
+  wall_s: 830.4
+  eval_s: 32.2
+  env_steps_per_s: 964.3
+  env_steps_per_s_excluding_eval: 1003.2
   best:
-    timesteps: 260000
-    success: 0.5
-    collision: 0.5
+    timesteps: 460000
+    success: 0.48
+    collision: 0.52
 shipped:
-  from_run: runs/ppo/CrowdNav-ETH-v0_none_seed0
-  checkpoint: best_model.zip
+  from_run: runs/ppo2/eth_none_seed0
+  checkpoint: final_model.zip

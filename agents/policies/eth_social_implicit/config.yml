@@ -12,7 +12,7 @@ hyperparams:
   n_steps: 512
   batch_size: 256
   n_epochs: 5
-  learning_rate: 0.0003
+  learning_rate: lin_3.0e-4
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
@@ -52,8 +52,8 @@ pipeline:
     prediction_cov: 0.5
 memo_forecasts: true
 forecaster_weights:
-  path: predictor/weights/eth.pt
-  sha256: 8c244f0cdd782268f7f5559eebde42ce8b1ab62ba433aa3d362d733745d717bf
+  path: /tmp/cicheck/main/predictor/weights/eth.pt
+  sha256: 31d6fac5c80cbfb4533d5d40057461fcdd6787906675ab6aec03b1067435f2c7
   copy: forecaster.pt
 cli:
   env: CrowdNav-ETH-v0
@@ -65,8 +65,9 @@ cli:
   eval_freq: null
   eval_episodes: null
   memo_forecasts: auto
-  hyperparams: /work/main/agents/hyperparams/ppo.yml
-  no_progress: false
+  forecaster_weights: null
+  hyperparams: /tmp/cicheck/main/agents/hyperparams/ppo.yml
+  no_progress: true
   rerun: false
 env_config:
   scene: eth
@@ -127,15 +128,15 @@ env_config:
   extra: {}
 result:
   env_steps: 800768
-  wall_s: 1070.2
-  eval_s: 72.1
-  env_steps_per_s: 748.2
-  env_steps_per_s_excluding_eval: 802.2
+  wall_s: 1116.8
+  eval_s: 77.2
+  env_steps_per_s: 717.0
+  env_steps_per_s_excluding_eval: 770.2
   best:
-    timesteps: 680000
-    success: 0.4
-    collision: 0.52
+    timesteps: 320000
+    success: 0.46
+    collision: 0.54
 shipped:
-  from_run: runs/ppo/CrowdNav-ETH-v0_social_implicit_seed0
-  checkpoint: best_model.zip
+  from_run: runs/ppo2/eth_social_implicit_seed0
+  checkpoint: final_model.zip
   forecaster: forecaster.pt
