@@ -12,7 +12,7 @@ hyperparams:
   n_steps: 512
   batch_size: 256
   n_epochs: 5
-  learning_rate: 0.0003
+  learning_rate: lin_3.0e-4
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
@@ -50,17 +50,21 @@ pipeline:
     - 1.0
     prediction_mean: 0.2
     prediction_cov: 0.5
+memo_forecasts: false
+forecaster_weights: null
 cli:
   env: CrowdNav-ETH-v0
   timesteps: null
   seed: 0
   n_envs: null
   predictor: constant_velocity
-  out: null
+  out: runs/ppo2/eth_constant_velocity_seed0
   eval_freq: null
   eval_episodes: null
+  memo_forecasts: auto
+  forecaster_weights: null
   hyperparams: /work/main/agents/hyperparams/ppo.yml
-  no_progress: false
+  no_progress: true
   rerun: false
 env_config:
   scene: eth
@@ -116,18 +120,19 @@ env_config:
     horizon: 12
     noise_std: 0.3
     online_metrics: true
+    online_max_components: 1
     summary: true
   extra: {}
 result:
   env_steps: 800768
-  wall_s: 1382.5
-  eval_s: 111.3
-  env_steps_per_s: 579.2
-  env_steps_per_s_excluding_eval: 629.9
+  wall_s: 1265.8
+  eval_s: 75.8
+  env_steps_per_s: 632.6
+  env_steps_per_s_excluding_eval: 672.9
   best:
-    timesteps: 120000
-    success: 0.46
+    timesteps: 140000
+    success: 0.48
     collision: 0.52
 shipped:
-  from_run: runs/ppo/CrowdNav-ETH-v0_constant_velocity_seed0
-  checkpoint: best_model.zip
+  from_run: runs/ppo2/eth_constant_velocity_seed0
+  checkpoint: final_model.zip

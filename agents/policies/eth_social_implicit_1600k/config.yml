@@ -1,0 +1,142 @@
+algo: ppo
+env_id: CrowdNav-ETH-v0
+scene: eth
+seed: 0
+timesteps: 1600000
+n_envs: 2
+eval_freq: 20000
+n_eval_episodes: 50
+eval_seed: 1000000
+policy: MultiInputPolicy
+hyperparams:
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 5
+  learning_rate: lin_3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch:
+    - 128
+    - 128
+    log_std_init: -0.5
+pipeline:
+  predictor:
+    type: social_implicit
+    summary: true
+  keys:
+  - robot
+  - pedestrians
+  - pedestrian_mask
+  - prediction_mean
+  - prediction_cov
+  scales:
+    robot:
+    - 1.0
+    - 1.0
+    - 0.1
+    - 0.1
+    - 1.0
+    - 1.0
+    pedestrians:
+    - 0.2
+    - 0.2
+    - 1.0
+    - 1.0
+    - 1.0
+    prediction_mean: 0.2
+    prediction_cov: 0.5
+memo_forecasts: true
+forecaster_weights:
+  path: /work/main/predictor/weights/eth.pt
+  sha256: 31d6fac5c80cbfb4533d5d40057461fcdd6787906675ab6aec03b1067435f2c7
+  copy: forecaster.pt
+cli:
+  env: CrowdNav-ETH-v0
+  timesteps: 1600000
+  seed: 0
+  n_envs: null
+  predictor: social_implicit
+  out: runs/ppo2/eth_social_implicit_seed0_1600k
+  eval_freq: null
+  eval_episodes: null
+  memo_forecasts: auto
+  forecaster_weights: null
+  hyperparams: /work/main/agents/hyperparams/ppo.yml
+  no_progress: true
+  rerun: false
+env_config:
+  scene: eth
+  recordings:
+  - biwi_eth
+  windows:
+    train:
+    - recording: biwi_eth
+      start: 3.2
+      end: 280.0
+    eval:
+    - recording: biwi_eth
+      start: 328.0
+      end: 419.2
+  window: train
+  bounds_margin: 1.0
+  pedestrian_radius: 0.3
+  control_period: 0.4
+  time_limit: 40.0
+  intrusion_distance: 0.5
+  walls: []
+  robot:
+    radius: 0.3
+    max_speed: 1.0
+    preferred_speed: 1.0
+    kinematics: holonomic
+    max_angular_speed: 1.5708
+  sampling:
+    region:
+    - -2.8
+    - 2.0
+    - 12.8
+    - 8.4
+    min_start_goal_distance: 8.0
+    clearance: 0.2
+    max_tries: 1000
+  reward:
+    success: 1.0
+    collision: -0.25
+    out_of_bounds: -0.25
+    discomfort_distance: 0.2
+    discomfort_scale: 0.5
+    progress: 0.1
+  observation:
+    max_pedestrians: 10
+    sensing_range: 8.0
+    history_steps: 8
+    position_limit: 50.0
+    velocity_limit: 10.0
+  predictor:
+    type: social_implicit
+    num_samples: 20
+    horizon: 12
+    noise_std: 0.3
+    online_metrics: true
+    online_max_components: 1
+    summary: true
+  extra: {}
+result:
+  env_steps: 1600512
+  wall_s: 2467.9
+  eval_s: 179.7
+  env_steps_per_s: 648.5
+  env_steps_per_s_excluding_eval: 699.5
+  best:
+    timesteps: 300000
+    success: 0.46
+    collision: 0.5
+shipped:
+  from_run: runs/ppo2/eth_social_implicit_seed0_1600k
+  checkpoint: final_model.zip
+  forecaster: forecaster.pt
