@@ -62,8 +62,7 @@ def compare(rows: dict[str, dict], a: Sequence[str], b: Sequence[str]) -> dict[s
 
 
 def load_rows(path: Path, scene: str) -> dict[str, dict]:
-    data = json.loads(path.read_text())
-    rows = data["rows"] if isinstance(data, dict) else data
+    rows = json.loads(path.read_text())["rows"]
     return {r["policy"]: r for r in rows if r["scene"] == scene}
 
 
@@ -80,8 +79,10 @@ def main(argv: list[str] | None = None) -> str:
                     help="row label(s) of side B (repeat --b for several comparisons)")
     args = ap.parse_args(argv)
     rows = load_rows(args.results, args.scene)
-    if args.a is None:  # default: every forecast PPO row against everything else
+    if args.a is None:  # default: the first Social-Implicit PPO row against every other row
         ppo_si = [k for k in rows if k.startswith("PPO (social_implicit")]
+        if not ppo_si:
+            raise SystemExit(f"no Social-Implicit PPO row for {args.scene}; pass --a")
         args.a = ppo_si[:1]
     if args.b is None:
         args.b = [[k] for k in rows if k not in args.a]

@@ -62,10 +62,10 @@ def policy_label(spec: str) -> str:
         return "goal-seeking"
     if spec == "orca":
         return "ORCA"
-    cfg = load_yaml(Path(spec) / "config.yml")
-    label = f"PPO ({cfg['pipeline']['predictor']['type']}, seed {cfg['seed']}"
     from agents.train_ppo import load_hyperparams
 
+    cfg = load_yaml(Path(spec) / "config.yml")
+    label = f"PPO ({cfg['pipeline']['predictor']['type']}, seed {cfg['seed']}"
     if int(cfg["timesteps"]) != int(load_hyperparams(cfg["env_id"])["n_timesteps"]):
         label += f", {int(cfg['timesteps']) // 1000}k steps"  # not the default budget
     return label + ")"

@@ -83,17 +83,19 @@ def resolve_schedules(ppo_kwargs: dict[str, Any]) -> dict[str, Any]:
     out = dict(ppo_kwargs)
     for key in SCHEDULED_KEYS:
         value = out.get(key)
-        if not isinstance(value, str):
-            continue
-        try:
-            if not value.startswith("lin_"):
-                raise ValueError
-            out[key] = linear_schedule(float(value[4:]))
-        except ValueError:
-            raise ValueError(
-                f"hyperparameter {key!r}: expected a number or 'lin_<number>', got {value!r}"
-            ) from None
+        if isinstance(value, str):
+            out[key] = linear_schedule(_lin_value(key, value))
     return out
+
+
+def _lin_value(key: str, value: str) -> float:
+    """The number of a ``"lin_<number>"`` hyperparameter; a clear error naming ``key`` otherwise."""
+    try:
+        if value.startswith("lin_"):
+            return float(value[4:])
+    except ValueError:
+        pass
+    raise ValueError(f"hyperparameter {key!r}: expected a number or 'lin_<number>', got {value!r}")
 
 
 def default_predictor(scene: str) -> str:

@@ -118,6 +118,10 @@ class SocialImplicit(nn.Module):
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())
 
+    def noise_scales(self) -> torch.Tensor:
+        """Effective noise std per zone, ``noise_w * sigma_zone`` (Z,) [m per step]."""
+        return self.noise_sigmas * torch.cat([c.noise_w for c in self.implicit_cells])
+
     # -- stacked (grouped-convolution) weights of all cells -----------------------------------
     def _stacked(self) -> dict[str, torch.Tensor]:
         cells = self.implicit_cells
@@ -147,7 +151,6 @@ class SocialImplicit(nn.Module):
             "l_tp_b": cat(lambda c: c.ped.tpcnn.bias),
             "l_hw_w": cat(lambda c: c.ped.highway.weight).unsqueeze(-1),
             "l_hw_b": cat(lambda c: c.ped.highway.bias),
-            "noise_w": cat(lambda c: c.noise_w),
             "global_w": cat(lambda c: c.global_w),
             "local_w": cat(lambda c: c.local_w),
         }
@@ -220,7 +223,7 @@ class SocialImplicit(nn.Module):
         scene_of[zi, col] = bi
 
         w = self._stacked()
-        sig = self.noise_sigmas.to(dtype) * w["noise_w"]  # (Z,)
+        sig = self.noise_scales().to(dtype)  # (Z,)
         eps = noise.transpose(0, 1)[:, scene_of]  # (K, Z, L, P): each column its scene's draw
         xin = (x.unsqueeze(0) + sig.view(1, z_count, 1, 1, 1) * eps.unsqueeze(3)) * cmask.view(
             1, z_count, length, 1, 1
@@ -315,15 +318,8 @@ class SocialImplicit(nn.Module):
             w2s.append(w2)
             b2s.append(b2)
         mats = (torch.stack(w1s), torch.stack(b1s), torch.stack(w2s), torch.stack(b2s))
-        sigmas = [float(c.noise_w) * float(sg) for c, sg in zip(
-            self.implicit_cells, self.noise_sigmas.tolist(), strict=True)]
-        self._mat_cache = (key, mats, sigmas)
+        self._mat_cache = (key, mats)
         return mats
-
-    def _sigma_values(self) -> list[float]:
-        """noise_w * sigma of every zone as floats (cached with the column matrices)."""
-        self.column_matrices()
-        return self._mat_cache[2]
 
     def _forward_matmul(
         self, obs_rel: torch.Tensor, mask: torch.Tensor, noise: torch.Tensor, zone: torch.Tensor
@@ -352,7 +348,7 @@ class SocialImplicit(nn.Module):
         cmask[col] = 1.0
         scol = torch.zeros(length, dtype=torch.long, device=dev)
         scol[col] = bi
-        sig = self.noise_sigmas.to(dtype) * torch.cat([c.noise_w for c in self.implicit_cells])
+        sig = self.noise_scales().to(dtype)
         ends = torch.cumsum(width.view(z_count, b).sum(1), 0).tolist()
         out = obs_rel.new_zeros(k, length, tp * p)
         start = 0

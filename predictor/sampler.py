@@ -39,7 +39,7 @@ class SceneSampler:
         self.t_obs, self.t_pred, self.p = model.t_obs, model.t_pred, model.p
         self.zones = model.zones
         f = self.p * self.t_obs
-        self.sigmas = np.array(model._sigma_values(), dtype=np.float64)  # noise_w * sigma, per zone
+        self.sigmas = model.noise_scales().detach().double().numpy()  # (Z,) noise_w * sigma
         self.w1 = w1.astype(np.float32)  # (Z, 3f, 4f)
         self.b1 = b1.astype(np.float32)  # (Z, 4f)
         # layer 2 followed by the cumulative sum over the T_p output steps ((t, p) columns)
@@ -72,21 +72,14 @@ class SceneSampler:
         origin = np.asarray(origin, dtype=np.float32)
         zone = self.zone_of(rel)
         kernels = _kernels()
-        for z in np.unique(zone) if self.zones != "reference" else (0,):
-            # the zone's sub-scene, in scene order
-            idx = np.flatnonzero(zone == z) if self.zones != "reference" else np.arange(n)
-            a, noise, kind = self._layer1(x[idx] if len(idx) < n else x, eps, int(z))
-            if kernels is not None:
-                h3 = kernels.layer2_inputs(a, noise, kind)
-            else:
-                h3 = self._layer2_inputs(a, noise, kind)
+        layer2_inputs = kernels.layer2_inputs if kernels else self._layer2_inputs
+        scatter = kernels.scatter_positions if kernels else _scatter_positions
+        for z in np.unique(zone):
+            idx = np.flatnonzero(zone == z)  # the zone's sub-scene, in scene order
+            h3 = layer2_inputs(*self._layer1(x[idx], eps, int(z)))
             o = (h3.reshape(-1, h3.shape[-1]) @ self.w2[z]).reshape(len(idx), s, -1)
             o += self.b2[z]
-            if kernels is not None:
-                kernels.scatter_positions(o, origin[idx], idx, out)
-            else:
-                o = o.reshape(len(idx), s, self.t_pred, self.p) + origin[idx, None, None, :]
-                out[idx] = o.transpose(0, 2, 1, 3)
+            scatter(o, origin[idx], idx, out)
         return out
 
     def _layer1(self, x: np.ndarray, eps: np.ndarray, z: int) -> tuple[np.ndarray, ...]:
@@ -123,6 +116,14 @@ class SceneSampler:
         np.maximum(y[..., 2 * f : 3 * f], 0.0, out=h3[..., 3 * f :])
         h3[..., 3 * f :] += y[..., 3 * f :]
         return h3
+
+
+def _scatter_positions(o: np.ndarray, origin: np.ndarray, rows: np.ndarray, out: np.ndarray) -> None:
+    """numpy version of the kernel of the same name: ``out[rows[n], t, k] = origin[n] +
+    o[n, k, 2t:2t+2]`` for o (L, S, T_p * 2)."""
+    length, s, m = o.shape
+    pos = o.reshape(length, s, m // 2, 2) + origin[:, None, None, :]
+    out[rows] = pos.transpose(0, 2, 1, 3)
 
 
 USE_NUMBA = True  # False selects the numpy path (tests compare the two)
