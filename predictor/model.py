@@ -450,7 +450,8 @@ def standard_normal_noise(rng: object, num_samples: int) -> "np.ndarray":  # noq
 def predict_samples(
     model: SocialImplicit, histories: object, num_samples: int, rng: object = None
 ) -> "np.ndarray":  # noqa: F821, UP037
-    """Functional form of :meth:`Forecaster.predict`."""
+    """Functional form of :meth:`Forecaster.predict` (snapshots the weights on every call: keep a
+    :class:`Forecaster` for repeated calls)."""
     return Forecaster(model).predict(histories, num_samples, rng)
 
 
