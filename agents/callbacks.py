@@ -105,6 +105,11 @@ class EvalOnWindows(BaseCallback):
         self._last = (timesteps, summary)
         return summary
 
+    def restart_clock(self) -> None:
+        """Measure wall time and env steps per second from now (after a warm start)."""
+        self._t0 = time.perf_counter()
+        self.eval_time = 0.0
+
     def close(self) -> None:
         """Flush the rerun recording (call after the final evaluation)."""
         if self._rr is not None:
@@ -115,3 +120,39 @@ def _fmt(value: Any) -> Any:
     if isinstance(value, float):
         return f"{value:.6g}"
     return "" if value is None else value
+
+
+class FreezeActor(BaseCallback):
+    """Critic warm-up after a warm start: the actor's parameters (with ``log_std``) take no
+    gradient for the first ``rollouts`` PPO rollouts, so the cloned policy is not pushed around
+    by a value function that has not learnt its returns yet. Needs ``share_features_extractor=False``."""
+
+    def __init__(self, rollouts: int, log: Callable[[str], None] = print) -> None:
+        super().__init__()
+        self.rollouts = rollouts
+        self.log = log
+        self._done = 0
+        self._frozen: list[Any] = []
+
+    def _on_training_start(self) -> None:
+        from agents.imitation import is_actor_parameter
+
+        policy = self.model.policy
+        if getattr(policy, "share_features_extractor", False):
+            raise ValueError("critic warm-up needs policy_kwargs.share_features_extractor: false")
+        self._frozen = [p for name, p in policy.named_parameters()
+                        if is_actor_parameter(name) or name == "log_std"]
+        for p in self._frozen:
+            p.requires_grad_(False)
+        self.log(f"critic warm-up: actor frozen for {self.rollouts} rollouts")
+
+    def _on_rollout_end(self) -> None:
+        self._done += 1
+        if self._done == self.rollouts + 1 and self._frozen:
+            for p in self._frozen:
+                p.requires_grad_(True)
+            self._frozen = []
+            self.log(f"critic warm-up done at {self.num_timesteps} steps: actor unfrozen")
+
+    def _on_step(self) -> bool:
+        return True

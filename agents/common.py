@@ -25,6 +25,7 @@ import yaml
 from gymnasium import spaces
 from gymnasium.wrappers import FilterObservation
 
+from agents.residual import HINT_KEY, PlannerResidual
 from crowdenv.ids import ENV_IDS
 
 AGENTS_DIR = Path(__file__).resolve().parent
@@ -56,11 +57,15 @@ def scene_of(env_id: str) -> str:
     return SCENES[bare]
 
 
-def pipeline_for(predictor: str) -> dict[str, Any]:
-    """The default observation pipeline for a PPO policy using forecasts from ``predictor``."""
+def pipeline_for(predictor: str, residual: bool = False) -> dict[str, Any]:
+    """The default observation pipeline for a PPO policy using forecasts from ``predictor``;
+    ``residual``: the policy corrects the MPC's action (:mod:`agents.residual`), which plans on
+    the forecast clouds, or on the observed velocities for ``none``."""
     if predictor not in PREDICTORS:
         raise ValueError(f"predictor: expected one of {PREDICTORS}, got {predictor!r}")
     keys = list(BASE_KEYS)
+    if residual:
+        keys.append(HINT_KEY)
     scales: dict[str, Any] = {"robot": list(ROBOT_SCALE), "pedestrians": list(PEDESTRIAN_SCALE)}
     pred: dict[str, Any] = {"type": predictor}
     if predictor != "none":
@@ -68,15 +73,19 @@ def pipeline_for(predictor: str) -> dict[str, Any]:
         keys += list(FORECAST_KEYS)
         scales["prediction_mean"] = POSITION_SCALE
         scales["prediction_cov"] = COVARIANCE_SCALE
-    return {"predictor": pred, "keys": keys, "scales": scales}
+    out: dict[str, Any] = {"predictor": pred, "keys": keys, "scales": scales}
+    if residual:
+        out["residual"] = "velocity" if predictor == "none" else "samples"
+    return out
 
 
-class ScaleObservation(gym.ObservationWrapper):
+class ScaleObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """Multiply Dict entries by fixed factors (a scalar, or a per-feature tuple tiled over the
     entry); the Box bounds are scaled alike. Stateless, so training and evaluation agree."""
 
     def __init__(self, env: gym.Env, scales: Mapping[str, Any]) -> None:
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self, scales=scales)
+        gym.ObservationWrapper.__init__(self, env)
         assert isinstance(env.observation_space, spaces.Dict)
         self._factors: dict[str, np.ndarray] = {}
         entries = dict(env.observation_space.spaces)
@@ -119,7 +128,10 @@ def env_overrides(
 
 
 def wrap_pipeline(env: gym.Env, pipeline: Mapping[str, Any]) -> gym.Env:
-    """Apply the pipeline's key filter and scaling to a made env."""
+    """Apply the pipeline's planner residual (``residual``: a :class:`agents.residual.PlannerResidual`
+    source, absent or ``None`` for a plain policy), key filter and scaling to a made env."""
+    if pipeline.get("residual"):
+        env = PlannerResidual(env, pipeline["residual"])
     env = FilterObservation(env, list(pipeline["keys"]))
     return ScaleObservation(env, pipeline["scales"])
 
@@ -130,15 +142,19 @@ def make_env(
     window: str | None = None,
     memo_forecasts: bool = False,
     forecaster_path: str | Path | None = None,
+    inner_wrapper: Callable[[gym.Env], gym.Env] | None = None,
     **kwargs: Any,
 ) -> gym.Env:
     """One env with the observation pipeline (``window``: default reset window, train/eval;
     ``memo_forecasts``: training-speed forecast memo; ``forecaster_path``: Social-Implicit
-    weights to use instead of ``predictor/weights``), all through the env's own config."""
+    weights to use instead of ``predictor/weights``), all through the env's own config;
+    ``inner_wrapper`` wraps the raw env under the pipeline (e.g. expert labels)."""
     import crowdenv  # noqa: F401  (registers the ids)
 
     config = env_overrides(pipeline, window, memo_forecasts, forecaster_path)
     env = gym.make(env_id.split(":")[-1], config=config, **kwargs)
+    if inner_wrapper is not None:
+        env = inner_wrapper(env)
     return wrap_pipeline(env, pipeline)
 
 
@@ -148,13 +164,33 @@ def env_factory(
     window: str | None = None,
     memo_forecasts: bool = False,
     forecaster_path: str | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> Callable[[], gym.Env]:
-    """A picklable env constructor for vector envs (workers import ``agents``)."""
+    """A picklable env constructor for vector envs (workers import ``agents``); ``overrides``:
+    scenario keywords merged last (e.g. ``{"reward": {"collision": -1.0}}``)."""
 
     def _make() -> gym.Env:
-        return make_env(env_id, pipeline, window, memo_forecasts, forecaster_path)
+        return make_env(env_id, pipeline, window, memo_forecasts, forecaster_path, **dict(overrides or {}))
 
     return _make
+
+
+def parse_env_set(items: list[str] | None) -> dict[str, Any]:
+    """``["reward.collision=-1", "reward.discomfort_scale=0"]`` -> nested scenario overrides
+    (values read as YAML); a clear error naming a malformed item."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key or any(not part for part in key.split(".")):
+            raise ValueError(f"--env-set {item!r}: expected KEY.SUBKEY=VALUE")
+        node = out
+        *parents, leaf = key.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"--env-set {item!r}: {part!r} is set to a value already")
+        node[leaf] = yaml.safe_load(value)
+    return out
 
 
 def weights_fingerprint(predictor: str, scene: str) -> dict[str, Any] | None:

@@ -118,6 +118,10 @@ def policy_label(spec: str) -> str:
 
     cfg = load_yaml(Path(spec) / "config.yml")
     label = f"PPO ({cfg['pipeline']['predictor']['type']}, seed {cfg['seed']}"
+    if cfg["pipeline"].get("residual"):
+        label += ", residual"
+    if cfg.get("pretrain") or cfg.get("init_from"):
+        label += ", BC"  # warm-started by behaviour cloning (agents/imitation.py)
     if int(cfg["timesteps"]) != int(load_hyperparams(cfg["env_id"])["n_timesteps"]):
         label += f", {int(cfg['timesteps']) // 1000}k steps"  # not the default budget
     return label + ")"

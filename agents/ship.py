@@ -8,7 +8,8 @@ reporting it on the same windows would be optimistic (and with the linearly deca
 rate the final model is the converged one).
 
 The folder gets ``model.zip``, ``config.yml`` (the run's config: pipeline, hyperparameters, seed,
-training figures, plus which checkpoint was shipped), ``evaluations.csv`` (the training curve) and,
+training figures, plus which checkpoint was shipped), ``evaluations.csv`` (the training curve),
+``curves.png`` and ``pretrain.csv`` (where the run has them) and,
 for Social-Implicit policies, ``forecaster.pt``: the weights it was trained with, which
 evaluate.py loads instead of ``predictor/weights/<scene>.pt`` (so retrained forecaster weights
 never silently change what a shipped policy sees).
@@ -30,8 +31,11 @@ def ship(run: Path, which: str = "final", name: str | None = None, root: Path = 
     name = name or f"{cfg['scene']}_{cfg['pipeline']['predictor']['type']}"
     dest = root / name
     dest.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(run / f"{which}_model.zip", dest / "model.zip")
+    _copy_without_optimizer_state(run / f"{which}_model.zip", dest / "model.zip")
     shutil.copyfile(run / "evaluations.csv", dest / "evaluations.csv")
+    for extra in ("pretrain.csv", "curves.png"):  # the warm start's rounds, the learning curves
+        if (run / extra).is_file():
+            shutil.copyfile(run / extra, dest / extra)
     source = portable(run)
     cfg["shipped"] = {"from_run": source, "checkpoint": f"{which}_model.zip"}
     trained_with = cfg.get("forecaster_weights") or {}
@@ -51,10 +55,24 @@ def ship(run: Path, which: str = "final", name: str | None = None, root: Path = 
     return dest
 
 
+def _copy_without_optimizer_state(source: Path, dest: Path) -> None:
+    """Save ``source``'s model to ``dest`` with the optimizer's moment estimates dropped (two
+    thirds of the file; evaluation never needs them, and training from the folder restarts
+    Adam's moments). The policy's weights are unchanged (tested)."""
+    from stable_baselines3 import PPO
+
+    model = PPO.load(source, device="cpu")
+    model.policy.optimizer.state.clear()
+    tmp = dest.with_name(dest.stem + ".tmp.zip")
+    model.save(tmp)
+    tmp.replace(dest)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", type=Path, help="training run folder")
-    ap.add_argument("--which", choices=("best", "final"), default="final")
+    ap.add_argument("--which", choices=("best", "final", "pretrained"), default="final",
+                    help="checkpoint: final, best, or pretrained (the warm start alone)")
     ap.add_argument("--name", default=None, help="folder name (default <scene>_<predictor>)")
     args = ap.parse_args(argv)
     print(ship(args.run, args.which, args.name))

@@ -20,7 +20,8 @@ against the ``none`` ablation and against ORCA) and ``<out>/curves_<scene>.png``
 curves. On a cluster, ``--out`` must be on storage every node mounts at the same path (e.g.
 NFS), and every node needs the project installed and the data (``CROWDNAV_DATA_DIR`` is passed on).
 
-A YAML grid (``--config``) may hold ``scenes``, ``predictors``, ``seeds``, ``timesteps``,
+A YAML grid (``--config``) may hold ``scenes``, ``predictors``, ``seeds``, ``scene_seeds`` (a
+mapping scene -> seeds replacing ``seeds`` for that scene), ``timesteps``,
 ``table_episodes``, ``table_seed``, ``baselines`` and ``train_args`` (a list of
 ``train_ppo.py`` arguments); flags given on the command line win.
 """
@@ -34,12 +35,13 @@ from pathlib import Path
 from typing import Any
 
 from agents.common import PREDICTORS, RUNS_DIR, load_yaml, save_yaml
-from agents.evaluate import BASELINES, SCENE_IDS
+from agents.evaluate import BASELINES, SCENE_IDS, is_builtin, mpc_predictor
 from agents.sweep_grid import baseline_specs, n_envs, trial_specs
 from agents.trial import RESULT, SPEC, write_json_atomic
 
 DEFAULT_PREDICTORS = ("social_implicit", "none")
-GRID_KEYS = ("scenes", "predictors", "seeds", "timesteps", "table_episodes", "table_seed", "baselines",
+GRID_KEYS = ("scenes", "predictors", "seeds", "scene_seeds", "timesteps", "table_episodes", "table_seed",
+             "baselines",
              "train_args")
 # train_ppo.py options the sweep sets itself
 OWN_TRAIN_OPTIONS = ("--env", "--seed", "--predictor", "--out", "--timesteps", "--no-progress")
@@ -57,8 +59,9 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, list[
     ap.add_argument("--timesteps", type=int, default=None, help="env steps per trial (default ppo.yml)")
     ap.add_argument("--table-episodes", type=int, default=None, help="evaluation episodes (default 200)")
     ap.add_argument("--table-seed", type=int, default=None, help="episode i uses table_seed + i (default 0)")
-    ap.add_argument("--baselines", nargs="*", choices=BASELINES, default=None,
-                    help="baselines evaluated per scene (default goal orca)")
+    ap.add_argument("--baselines", nargs="*", default=None,
+                    help="baselines and planners evaluated per scene (agents/evaluate.py specs such as "
+                    "goal, orca, mpc:social_implicit; default goal orca)")
     ap.add_argument("--out", type=Path, default=RUNS_DIR / "sweep", help="sweep folder")
     ap.add_argument("--address", default=None, help="running Ray cluster: 'auto' or 'ray://host:port'")
     ap.add_argument("--num-cpus", type=int, default=None, help="local Ray's CPUs (default: all)")
@@ -79,7 +82,7 @@ def resolve_grid(args: argparse.Namespace, passthrough: list[str]) -> dict[str, 
         if unknown:
             raise SystemExit(f"{args.config}: unknown key(s) {unknown}; expected some of {GRID_KEYS}")
     for key in GRID_KEYS[:-1]:
-        if getattr(args, key) is not None:
+        if getattr(args, key, None) is not None:  # scene_seeds: YAML only
             grid[key] = getattr(args, key)
     grid.setdefault("scenes", ["eth"])
     grid.setdefault("predictors", list(DEFAULT_PREDICTORS))
@@ -96,11 +99,25 @@ def resolve_grid(args: argparse.Namespace, passthrough: list[str]) -> dict[str, 
         if pred not in PREDICTORS:
             raise SystemExit(f"predictors: unknown predictor {pred!r}; expected one of {PREDICTORS}")
     for policy in grid["baselines"]:
-        if policy not in BASELINES:
-            raise SystemExit(f"baselines: unknown baseline {policy!r}; expected some of {BASELINES}")
+        if not is_builtin(policy):
+            raise SystemExit(f"baselines: unknown baseline {policy!r}; expected agents/evaluate.py "
+                             f"baseline or planner specs ({', '.join(BASELINES)}, mpc:<forecaster>, ...)")
+        if policy.startswith("mpc:"):
+            try:
+                mpc_predictor(policy)
+            except ValueError as err:
+                raise SystemExit(f"baselines: {err}") from None
     for key in ("scenes", "predictors", "seeds"):
         if not grid[key] or len(set(grid[key])) != len(grid[key]):
             raise SystemExit(f"{key}: expected a non-empty list without repeats, got {grid[key]}")
+    per_scene = grid.get("scene_seeds") or {}
+    if not isinstance(per_scene, dict) or any(
+        scene not in grid["scenes"] or not isinstance(seeds, list) or not seeds
+        or len(set(seeds)) != len(seeds) for scene, seeds in per_scene.items()
+    ):
+        raise SystemExit(f"scene_seeds: expected a mapping of the grid's scenes to non-empty seed lists "
+                         f"without repeats, got {per_scene}")
+    grid["scene_seeds"] = {scene: [int(s) for s in seeds] for scene, seeds in per_scene.items()}
     if int(grid["table_episodes"]) < 1:
         raise SystemExit(f"table_episodes: expected >= 1, got {grid['table_episodes']}")
     for arg in grid["train_args"]:

@@ -21,6 +21,11 @@ def n_envs(train_args: list[str]) -> int:
     return 1 if value is None else int(value)
 
 
+def scene_seeds(grid: dict[str, Any], scene: str) -> list[int]:
+    """The training seeds of ``scene``: the grid's ``scene_seeds`` entry, else its ``seeds``."""
+    return [int(s) for s in (grid.get("scene_seeds") or {}).get(scene, grid["seeds"])]
+
+
 def trial_specs(grid: dict[str, Any]) -> list[dict[str, Any]]:
     """One ``trial.yml`` content per (scene, predictor, seed), in grid order."""
     train_args = list(grid["train_args"])
@@ -29,7 +34,7 @@ def trial_specs(grid: dict[str, Any]) -> list[dict[str, Any]]:
     specs = []
     for scene in grid["scenes"]:
         for predictor in grid["predictors"]:
-            for seed in grid["seeds"]:
+            for seed in scene_seeds(grid, scene):
                 args = ["--env", SCENE_IDS[scene], "--predictor", predictor, "--seed", str(seed)]
                 if grid["timesteps"] is not None:
                     args += ["--timesteps", str(int(grid["timesteps"]))]
@@ -42,6 +47,6 @@ def trial_specs(grid: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def baseline_specs(grid: dict[str, Any]) -> list[dict[str, Any]]:
-    return [{"name": f"{scene}_{policy}", "scene": scene, "policy": policy,
+    return [{"name": f"{scene}_{policy.replace(':', '-')}", "scene": scene, "policy": policy,
              "table": {"episodes": int(grid["table_episodes"]), "seed": int(grid["table_seed"])}}
             for scene in grid["scenes"] for policy in grid["baselines"]]

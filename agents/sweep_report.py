@@ -22,11 +22,10 @@ from agents.common import load_yaml
 from agents.compare import mcnemar_exact
 from agents.evaluate import PRED_COLUMNS, _num, _rate, policy_label
 from agents.metrics import summarize
-from agents.sweep_grid import baseline_specs, trial_name, trial_specs
+from agents.sweep_grid import baseline_specs, scene_seeds, trial_name, trial_specs
 from agents.trial import RESULT, write_json_atomic
 
 TESTS = (("none", "collision"), ("none", "success"), ("orca", "collision"), ("orca", "success"))
-BASELINE_ORDER = ("goal", "orca")
 
 
 def load(folder: Path) -> tuple[dict[str, Any], dict, dict, list[str]]:
@@ -60,16 +59,20 @@ def aggregate(grid: dict[str, Any], trials: dict, baselines: dict) -> list[dict[
     rows = []
     for scene in grid["scenes"]:
         orca = baselines.get((scene, "orca"))
-        for policy in [p for p in BASELINE_ORDER if p in grid["baselines"]]:
+        for policy in grid["baselines"]:
             if (scene, policy) in baselines:
                 eps = baselines[scene, policy]["episodes"]
                 rows.append({"scene": scene, "policy": policy_label(policy), "variant": policy, "seeds": [],
                              **summarize(eps)})
         for predictor in grid["predictors"]:
-            runs = {s: trials[scene, predictor, s]["episodes"] for s in grid["seeds"]
+            runs = {s: trials[scene, predictor, s]["episodes"] for s in scene_seeds(grid, scene)
                     if (scene, predictor, s) in trials}
             if not runs:
                 continue
+            warm = [e for s in runs for e in trials[scene, predictor, s].get("warm_start_episodes", [])]
+            if warm:
+                rows.append({"scene": scene, "policy": f"PPO ({predictor}) warm start only",
+                             "variant": f"{predictor}_warm_start", "seeds": sorted(runs), **summarize(warm)})
             pooled = [e for s in runs for e in runs[s]]
             row = {"scene": scene, "policy": f"PPO ({predictor})", "variant": predictor,
                    "seeds": sorted(runs), **summarize(pooled)}
@@ -139,7 +142,7 @@ def plot_curves(folder: Path, grid: dict[str, Any]) -> list[Path]:
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharex=True)
         drawn = 0
         for i, predictor in enumerate(grid["predictors"]):
-            for j, seed in enumerate(grid["seeds"]):
+            for j, seed in enumerate(scene_seeds(grid, scene)):
                 path = folder / "trials" / trial_name(scene, predictor, int(seed)) / "run" / "evaluations.csv"
                 if not path.is_file():
                     continue

@@ -14,12 +14,15 @@ underneath). The run folder (``--out``, default ``runs/ppo/<env>_<predictor>_see
 * ``train_log``: progress lines and the measured env steps per second;
 * ``forecaster.pt`` (``social_implicit`` only): a copy of ``predictor/weights/<scene>.pt`` taken at
   the start, which every training env loads (the run's forecaster is frozen);
+* ``curves.png``: success and collision rates against env steps (and the warm start's rounds);
+* ``pretrain.csv`` with a warm start: one row per DAgger round;
 * ``curves.rrd`` with ``--rerun``: the evaluation curves as rerun scalars.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import shutil
@@ -35,6 +38,7 @@ from agents.common import (
     env_factory,
     load_yaml,
     make_env,
+    parse_env_set,
     pipeline_for,
     portable,
     resolve_portable,
@@ -43,11 +47,15 @@ from agents.common import (
     shipped_weights,
     weights_fingerprint,
 )
+from agents.imitation import EXPERTS, PretrainConfig
 
 HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
 EVAL_SEED = 1_000_000  # evaluation-callback episode seeds (disjoint from evaluate.py's 0..N-1)
 # keys of the hyperparameter file that are not PPO constructor arguments
-RUN_KEYS = ("n_timesteps", "n_envs", "policy", "eval_freq", "n_eval_episodes")
+RUN_KEYS = ("n_timesteps", "n_envs", "policy", "eval_freq", "n_eval_episodes", "pretrain", "critic_warmup",
+            "residual", "residual_log_std")
+#: ``policy_kwargs.features_extractor`` names -> SB3 features extractor classes
+FEATURES_EXTRACTORS = {"pedestrian_encoder": "agents.encoder:PedestrianEncoder", "flatten": None}
 
 
 def load_hyperparams(env_id: str, path: Path = HYPERPARAMS) -> dict[str, Any]:
@@ -74,6 +82,26 @@ def linear_schedule(initial: float) -> Callable[[float], float]:
 
 
 SCHEDULED_KEYS = ("learning_rate", "clip_range")
+
+
+def resolve_policy_kwargs(ppo_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """PPO arguments with ``policy_kwargs.features_extractor`` (a name of
+    :data:`FEATURES_EXTRACTORS`) turned into SB3's ``features_extractor_class``."""
+    out = dict(ppo_kwargs)
+    kwargs = dict(out.get("policy_kwargs") or {})
+    name = kwargs.pop("features_extractor", None)
+    if name is not None:
+        if name not in FEATURES_EXTRACTORS:
+            raise ValueError(f"hyperparameter policy_kwargs.features_extractor: expected one of "
+                             f"{sorted(FEATURES_EXTRACTORS)}, got {name!r}")
+        target = FEATURES_EXTRACTORS[name]
+        if target is not None:
+            import importlib
+
+            module, attr = target.split(":")
+            kwargs["features_extractor_class"] = getattr(importlib.import_module(module), attr)
+    out["policy_kwargs"] = kwargs
+    return out
 
 
 def resolve_schedules(ppo_kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -154,6 +182,27 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--forecaster-weights", type=Path, default=None,
         help="social_implicit: weights file to freeze for this run (default predictor/weights/<scene>.pt)",
     )
+    ap.add_argument(
+        "--pretrain", choices=("auto", "bc", "none"), default="auto",
+        help="warm start before PPO: 'bc' (behaviour cloning with DAgger rounds, agents/imitation.py), "
+        "'none', or 'auto' (ppo.yml's pretrain.method)",
+    )
+    ap.add_argument("--expert", choices=EXPERTS, default=None,
+                    help="warm-start expert (default: ppo.yml's pretrain.expert)")
+    ap.add_argument("--pretrain-rounds", type=int, default=None, help="DAgger rounds (default: ppo.yml)")
+    ap.add_argument("--pretrain-steps", type=int, default=None,
+                    help="env steps per DAgger round, all envs together (default: ppo.yml)")
+    ap.add_argument("--critic-warmup", type=int, default=None,
+                    help="PPO rollouts with the actor frozen after the warm start (default: ppo.yml)")
+    ap.add_argument("--residual", choices=("auto", "on", "off"), default="auto",
+                    help="the policy corrects the MPC's action (agents/residual.py); "
+                    "auto: ppo.yml's residual")
+    ap.add_argument("--init-from", type=Path, default=None,
+                    help="start from this model's policy (e.g. another run's pretrained_model.zip) "
+                    "instead of a warm start")
+    ap.add_argument("--env-set", action="append", default=None, metavar="KEY=VALUE",
+                    help="scenario override for the training envs, repeatable "
+                    "(e.g. reward.collision=-1.0); evaluation uses the scenario as it is")
     ap.add_argument("--hyperparams", type=Path, default=HYPERPARAMS)
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--rerun", action="store_true", help="also log the curves to <out>/curves.rrd")
@@ -196,7 +245,8 @@ def main(argv: list[str] | None = None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     log = Tee(out / "train_log")
 
-    pipeline = pipeline_for(args.predictor)
+    residual = args.residual == "on" or (args.residual == "auto" and bool(hp.get("residual", False)))
+    pipeline = pipeline_for(args.predictor, residual=residual)
     memo = args.memo_forecasts == "on" or (
         args.memo_forecasts == "auto" and args.predictor == "social_implicit"
     )
@@ -204,6 +254,12 @@ def main(argv: list[str] | None = None) -> Path:
     env_config = _plain(probe.unwrapped.cfg)
     probe.close()
     ppo_kwargs = {k: v for k, v in hp.items() if k not in RUN_KEYS}
+    pretrain_cfg = None if args.init_from is not None else pretrain_config(hp, args)
+    env_set = parse_env_set(args.env_set)
+    # a residual policy starts as the planner (its corrections start near 0): warm without a warm start
+    warm = pretrain_cfg is not None or args.init_from is not None or residual
+    critic_warmup = int(args.critic_warmup if args.critic_warmup is not None
+                        else hp.get("critic_warmup", 0)) if warm else 0
     config = {
         "algo": "ppo",
         "env_id": env_id,
@@ -216,6 +272,10 @@ def main(argv: list[str] | None = None) -> Path:
         "eval_seed": EVAL_SEED,
         "policy": hp["policy"],
         "hyperparams": ppo_kwargs,
+        "pretrain": dataclasses.asdict(pretrain_cfg) if pretrain_cfg else None,
+        "critic_warmup": critic_warmup,
+        "init_from": portable(args.init_from) if args.init_from is not None else None,
+        "env_set": env_set,
         "pipeline": pipeline,
         "memo_forecasts": memo,
         "forecaster_weights": weights_fingerprint(args.predictor, scene_of(env_id)),
@@ -237,15 +297,17 @@ def main(argv: list[str] | None = None) -> Path:
         save_yaml(config, out / "config.yml")
 
     set_random_seed(args.seed)
-    fns = [env_factory(f"crowdenv:{env_id}", pipeline, "train", memo, bundled) for _ in range(n_envs)]
+    fns = [env_factory(f"crowdenv:{env_id}", pipeline, "train", memo, bundled, env_set)
+           for _ in range(n_envs)]
     vec = SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
     vec = VecMonitor(vec)
     model = PPO(
-        hp["policy"], vec, seed=args.seed, verbose=0, device="cpu", **resolve_schedules(ppo_kwargs)
+        hp["policy"], vec, seed=args.seed, verbose=0, device="cpu",
+        **resolve_policy_kwargs(resolve_schedules(ppo_kwargs)),
     )
     rerun_path = out / "curves.rrd" if args.rerun else None
     callback = EvalOnWindows(
-        make_env(env_id, pipeline, "eval", memo, bundled),
+        make_env(env_id, pipeline, "eval", memo, bundled, **env_set),
         out,
         eval_freq=max(1, eval_freq // n_envs),
         n_episodes=eval_episodes,
@@ -253,10 +315,41 @@ def main(argv: list[str] | None = None) -> Path:
         log=log,
         rerun_path=rerun_path,
     )
+    pretrain_s = 0.0
+    if pretrain_cfg is not None:
+        from agents.imitation import labelled_env_factory, pretrain
+
+        log(f"warm start: behaviour cloning of the {pretrain_cfg.expert} expert, "
+            f"{pretrain_cfg.rounds} DAgger rounds of {pretrain_cfg.steps_per_round} env steps")
+        start = time.perf_counter()
+        labelled = [labelled_env_factory(f"crowdenv:{env_id}", expert_pipeline(pipeline, pretrain_cfg),
+                                         pretrain_cfg.expert, "train", memo, bundled, env_set)
+                    for _ in range(n_envs)]
+        pvec = SubprocVecEnv(labelled) if n_envs > 1 else DummyVecEnv(labelled)
+        pretrain(model, pvec, pretrain_cfg, args.seed, out, log, progress_bar=not args.no_progress)
+        pvec.close()
+        pretrain_s = time.perf_counter() - start
+        model.save(out / "pretrained_model.zip")
+        log(f"warm start done in {pretrain_s:.1f} s -> pretrained_model.zip")
+    if args.init_from is not None:
+        model.set_parameters(str(args.init_from), exact_match=True, device="cpu")
+        log(f"policy initialised from {args.init_from}")
+    elif residual and pretrain_cfg is None:
+        with torch.no_grad():
+            model.policy.log_std.fill_(float(hp.get("residual_log_std", -1.5)))
+    if warm:
+        callback.init_callback(model)
+        callback.evaluate_now(0)
+        callback.restart_clock()
     log(f"training {env_id} predictor={args.predictor} seed={args.seed} for {timesteps} steps "
         f"with {n_envs} envs -> {out}")
+    callbacks: list[Any] = [callback]
+    if critic_warmup:
+        from agents.callbacks import FreezeActor
+
+        callbacks.append(FreezeActor(critic_warmup, log))
     start = time.perf_counter()
-    model.learn(timesteps, callback=callback, progress_bar=not args.no_progress)
+    model.learn(timesteps, callback=callbacks, progress_bar=not args.no_progress)
     wall = time.perf_counter() - start
     model.save(out / "final_model.zip")
     callback.evaluate_now(model.num_timesteps, final=True)
@@ -273,10 +366,44 @@ def main(argv: list[str] | None = None) -> Path:
         "eval_s": round(callback.eval_time, 1),
         "env_steps_per_s": round(model.num_timesteps / wall, 1),
         "env_steps_per_s_excluding_eval": round(model.num_timesteps / max(train_time, 1e-9), 1),
+        "pretrain_s": round(pretrain_s, 1),
         "best": callback.best,
     }
     save_yaml(config, out / "config.yml")
+    from agents.curves import plot_run
+
+    plot_run(out, f"{env_id}, predictor {args.predictor}, seed {args.seed}")
     return out
+
+
+def pretrain_config(hp: dict[str, Any], args: argparse.Namespace) -> PretrainConfig | None:
+    """The warm-start settings: ppo.yml's ``pretrain`` section with the CLI flags on top
+    (``None``: no warm start)."""
+    section = dict(hp.get("pretrain") or {})
+    method = section.pop("method", "none") if args.pretrain == "auto" else args.pretrain
+    section.pop("method", None)
+    if method == "none":
+        return None
+    if method != "bc":
+        raise ValueError(f"hyperparameter pretrain.method: expected 'bc' or 'none', got {method!r}")
+    for key, value in (("expert", args.expert), ("rounds", args.pretrain_rounds),
+                       ("steps_per_round", args.pretrain_steps)):
+        if value is not None:
+            section[key] = value
+    known = {f.name for f in dataclasses.fields(PretrainConfig)}
+    unknown = sorted(set(section) - known)
+    if unknown:
+        raise ValueError(f"hyperparameter pretrain: unknown keys {unknown}; expected {sorted(known)}")
+    return PretrainConfig(**section)
+
+
+def expert_pipeline(pipeline: dict[str, Any], cfg: PretrainConfig) -> dict[str, Any]:
+    """The pipeline of the warm start's labelled envs: the policy's own, except that an ``mpc``
+    expert of a policy without forecasts plans on Social-Implicit clouds the policy never sees
+    (the pipeline's key filter drops them)."""
+    if cfg.expert == "mpc" and pipeline["predictor"]["type"] == "none":
+        return {**pipeline, "predictor": {"type": "social_implicit"}}
+    return pipeline
 
 
 def _sha256(path: Path) -> str:

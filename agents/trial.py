@@ -4,7 +4,8 @@
 
 The folder's ``trial.yml`` (written by the sweep) holds the ``train_ppo.py`` arguments and the
 evaluation episodes. The trial trains into ``run/`` (``agents/train_ppo.py``'s run folder), ships
-the final model into ``policy/`` (``agents/ship.py``, as the shipped policies), evaluates it like
+the final model into ``policy/`` (``agents/ship.py``, as the shipped policies; with a warm start
+also the warm-started policy into ``policy_warm_start/``), evaluates it (and that one) like
 ``agents/evaluate.py`` (episode i = ``reset(seed=seed + i)`` on the evaluation windows) and writes
 ``result.json`` last, atomically: its presence marks the trial finished.
 """
@@ -51,6 +52,12 @@ def run(folder: Path) -> dict[str, Any]:
           f"collision {row['collision']:.3f}", flush=True)
     train = load_yaml(run_dir / "config.yml").get("result", {})
     out = {"trial": spec, "row": row, "episodes": results, "train": train}
+    if (run_dir / "pretrained_model.zip").is_file():  # the warm start alone, on the same episodes
+        warm = ship(run_dir, "pretrained", name="policy_warm_start", root=folder)
+        out["warm_start_episodes"] = episode_results(str(warm), spec["scene"], seeds)
+        out["warm_start_row"] = make_row(spec["scene"], f"trials/{folder.name}/policy_warm_start",
+                                         policy_label(str(warm)) + " warm start only",
+                                         out["warm_start_episodes"], 0.0)
     write_json_atomic(out, folder / RESULT)
     return out
 

@@ -32,7 +32,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def grid_argv(timesteps: int) -> list[str]:
     return ["--scenes", "eth", "--predictors", "social_implicit", "none", "--seeds", "0", "1",
-            "--timesteps", str(timesteps), "--eval-freq", str(timesteps // 2), "--eval-episodes", "10"]
+            "--timesteps", str(timesteps), "--eval-freq", str(timesteps // 2), "--eval-episodes", "10",
+            "--pretrain-rounds", "2", "--pretrain-steps", "2000"]
 
 
 def serial(argv: list[str], out: Path) -> float:

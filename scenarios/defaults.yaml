@@ -19,7 +19,8 @@ sampling:
   min_start_goal_distance: 8.0   # [m]
   clearance: 0.2            # [m] free space between robot and pedestrians at the start and the goal
   max_tries: 1000
-reward:                     # CrowdNav-style
+reward:                     # CrowdNav-style; kept after the ablation on ETH's training windows
+                            # (collision -1.0 and/or discomfort 0 or 2.0 within noise: docs/ppo.md)
   success: 1.0
   collision: -0.25
   out_of_bounds: -0.25

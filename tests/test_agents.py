@@ -172,13 +172,14 @@ def test_linear_schedules_from_hyperparams() -> None:
 @pytest.mark.usefixtures("real_data")
 def test_train_ppo_smoke(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    cmd = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "512", "--n-envs", "2",
+    cmd = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "1024", "--n-envs", "2",
            "--predictor", "constant_velocity", "--seed", "3", "--eval-freq", "512", "--eval-episodes", "2",
-           "--out", str(out), "--no-progress", "--rerun"]
+           "--pretrain-rounds", "2", "--pretrain-steps", "200", "--critic-warmup", "1",
+           "--env-set", "reward.collision=-1.0", "--out", str(out), "--no-progress", "--rerun"]
     proc = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     for name in ("config.yml", "evaluations.csv", "best_model.zip", "final_model.zip", "train_log",
-                 "curves.rrd"):
+                 "curves.rrd", "curves.png", "pretrain.csv", "pretrained_model.zip"):
         assert (out / name).is_file(), name
     import yaml
 
@@ -190,7 +191,24 @@ def test_train_ppo_smoke(tmp_path: Path) -> None:
     with open(out / "evaluations.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert rows and all(0.0 <= float(r["success"]) <= 1.0 for r in rows)
-    assert "env steps/s" in (out / "train_log").read_text()
+    log = (out / "train_log").read_text()
+    assert "env steps/s" in log and "critic warm-up done" in log and "pretrain round 1" in log
+    assert float(rows[0]["timesteps"]) == 0  # the warm-started policy, before PPO
+    assert cfg["pretrain"]["rounds"] == 2 and cfg["pretrain"]["expert"] == "mpc"
+    assert cfg["env_set"] == {"reward": {"collision": -1.0}}
+    with open(out / "pretrain.csv", newline="") as f:
+        rounds = list(csv.DictReader(f))
+    assert [float(r["beta"]) for r in rounds] == [1.0, 0.5]
+    assert [int(r["samples"]) for r in rounds] == [200, 400]
+    # a second run starts from the first one's warm start, without one of its own
+    again = tmp_path / "again"
+    cmd = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "512", "--n-envs", "1",
+           "--predictor", "constant_velocity", "--eval-freq", "512", "--eval-episodes", "1",
+           "--init-from", str(out / "pretrained_model.zip"), "--out", str(again), "--no-progress"]
+    proc = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert not (again / "pretrain.csv").exists()
+    assert "initialised from" in (again / "train_log").read_text()
 
 
 @pytest.mark.slow
@@ -206,6 +224,7 @@ def test_training_is_bit_reproducible_on_one_machine(tmp_path: Path) -> None:
         out = tmp_path / name
         cmd = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "2048", "--n-envs", "2",
                "--predictor", "social_implicit", "--seed", "5", "--eval-freq", "1024", "--eval-episodes", "3",
+               "--pretrain-rounds", "2", "--pretrain-steps", "300", "--critic-warmup", "1",
                "--out", str(out), "--no-progress"]
         proc = subprocess.run(cmd, cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=600)
         assert proc.returncode == 0, proc.stderr[-3000:]
@@ -215,7 +234,7 @@ def test_training_is_bit_reproducible_on_one_machine(tmp_path: Path) -> None:
         params = PPO.load(out / "final_model.zip", device="cpu").policy.state_dict()
         runs.append((rows, params))
     (rows_a, params_a), (rows_b, params_b) = runs
-    assert len(rows_a) == 2 and rows_a == rows_b
+    assert len(rows_a) == 3 and rows_a == rows_b  # after the warm start, at 1024 and at 2048 steps
     assert params_a.keys() == params_b.keys()
     assert all(torch.equal(params_a[k], params_b[k]) for k in params_a)
 
@@ -246,7 +265,9 @@ def test_evaluate_few_episodes_writes_tables(tmp_path: Path) -> None:
 
     rows = main(["--scenes", "eth", "--episodes", "3", "--out", str(tmp_path), "--policies", *_specs()])
     assert len(rows) == len(_specs())
-    assert {r["policy"] for r in rows} >= {"goal-seeking", "ORCA", "PPO (none, seed 0)"}
+    labels = {r["policy"] for r in rows}
+    assert labels >= {"goal-seeking", "ORCA"}
+    assert any(label.startswith("PPO (none, seed 0") for label in labels), labels
     for r in rows:
         assert r["episodes"] == 3
         assert abs(r["success"] + r["collision"] + r["timeout"] + r["out_of_bounds"] - 1.0) < 1e-9

@@ -12,8 +12,10 @@ import pytest
 from agents.common import POLICIES_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
-# a tiny trial: one PPO rollout (512 steps, n_steps of ppo.yml), 2 training-time evaluation episodes
+# a tiny trial: a 2 x 100-step warm start, one PPO rollout (512 steps, n_steps of ppo.yml), 2
+# training-time evaluation episodes
 TINY = ["--timesteps", "256", "--table-episodes", "2", "--eval-episodes", "2", "--eval-freq", "100000",
+        "--pretrain-rounds", "2", "--pretrain-steps", "100", "--critic-warmup", "1",
         "--num-cpus", "2", "--no-progress"]
 
 
@@ -59,6 +61,19 @@ def test_grid_from_yaml_and_flags_with_clear_errors(tmp_path: Path) -> None:
         resolve_grid(*parse_args(["--config", str(grid_file)]))
     with pytest.raises(SystemExit, match="set by the sweep"):
         resolve_grid(*parse_args(["--seed", "3"]))
+    grid_file.write_text("scenes: [eth, hotel]\nseeds: [0]\nscene_seeds: {eth: [0, 1]}\n"
+                         "baselines: [orca, 'mpc:social_implicit']\n")
+    grid = resolve_grid(*parse_args(["--config", str(grid_file)]))
+    assert [s["name"] for s in trial_specs(grid)] == [
+        "eth_social_implicit_seed0", "eth_social_implicit_seed1", "eth_none_seed0", "eth_none_seed1",
+        "hotel_social_implicit_seed0", "hotel_none_seed0"]
+    from agents.sweep_grid import baseline_specs
+
+    assert [b["name"] for b in baseline_specs(grid)][:2] == ["eth_orca", "eth_mpc-social_implicit"]
+    for bad in ("scene_seeds: {zara1: [0]}\n", "scene_seeds: {eth: []}\n", "baselines: [mpc:oracle]\n"):
+        grid_file.write_text("scenes: [eth]\n" + bad)
+        with pytest.raises(SystemExit, match="scene_seeds|forecaster|baseline"):
+            resolve_grid(*parse_args(["--config", str(grid_file)]))
     with pytest.raises(SystemExit):  # not a train_ppo.py option: argparse names it
         resolve_grid(*parse_args(["--learning-rat", "3"]))
 

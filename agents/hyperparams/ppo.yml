@@ -2,7 +2,7 @@
 # applies to any id without its own entry; an id's entry is merged onto `default`.
 # n_timesteps is the default --timesteps; n_envs the default --n-envs (0: one per CPU core).
 default:
-  n_timesteps: 800000
+  n_timesteps: 200000    # PPO env steps after the warm start
   n_envs: 0
   policy: MultiInputPolicy
   n_steps: 512            # per env, per rollout
@@ -18,6 +18,27 @@ default:
   policy_kwargs:
     net_arch: [128, 128]
     log_std_init: -0.5
+    features_extractor: pedestrian_encoder  # agents/encoder.py (``flatten``: SB3's default)
+    share_features_extractor: false         # the critic warm-up trains the critic alone
+  pretrain:               # warm start (agents/imitation.py); method none: PPO from scratch
+    method: bc
+    expert: mpc           # mpc (on the env's forecast clouds) or privileged (true futures)
+    rounds: 4             # DAgger rounds; round i follows the expert with probability beta ** i
+    steps_per_round: 20000
+    beta: 0.5
+    epochs: 6             # passes over all data so far, after every round
+    batch_size: 256
+    learning_rate: 1.0e-3
+    log_std: -1.0         # policy log std after cloning
+  critic_warmup: 10       # PPO rollouts with the actor frozen after the warm start
+  residual: false         # true: the policy corrects the MPC's action (agents/residual.py)
+  residual_log_std: -1.5  # residual policies without a warm start: initial log std of the correction
   eval_freq: 20000        # env steps (all envs together) between evaluations
   n_eval_episodes: 50     # on the evaluation windows, fixed seeds
+# Per env id: every scene runs the defaults (no per-scene tuning was done; an entry here would
+# hold only what differs, e.g. `CrowdNav-Univ-v0: {n_timesteps: 300000}`).
 CrowdNav-ETH-v0: {}
+CrowdNav-Hotel-v0: {}
+CrowdNav-Univ-v0: {}
+CrowdNav-Zara1-v0: {}
+CrowdNav-Zara2-v0: {}

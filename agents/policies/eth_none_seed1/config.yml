@@ -2,8 +2,8 @@ algo: ppo
 env_id: CrowdNav-ETH-v0
 scene: eth
 seed: 1
-timesteps: 800000
-n_envs: 2
+timesteps: 100000
+n_envs: 1
 eval_freq: 20000
 n_eval_episodes: 50
 eval_seed: 1000000
@@ -24,6 +24,20 @@ hyperparams:
     - 128
     - 128
     log_std_init: -0.5
+    features_extractor: pedestrian_encoder
+    share_features_extractor: false
+pretrain:
+  expert: mpc
+  rounds: 4
+  steps_per_round: 20000
+  beta: 0.5
+  epochs: 6
+  batch_size: 256
+  learning_rate: 0.001
+  log_std: -1.0
+critic_warmup: 10
+init_from: null
+env_set: {}
 pipeline:
   predictor:
     type: none
@@ -49,15 +63,23 @@ memo_forecasts: false
 forecaster_weights: null
 cli:
   env: CrowdNav-ETH-v0
-  timesteps: null
+  timesteps: 100000
   seed: 1
-  n_envs: null
+  n_envs: 1
   predictor: none
-  out: runs/ppo2/eth_none_seed1
+  out: runs/sweep_5scenes/trials/eth_none_seed1/run
   eval_freq: null
   eval_episodes: null
   memo_forecasts: auto
   forecaster_weights: null
+  pretrain: auto
+  expert: null
+  pretrain_rounds: null
+  pretrain_steps: null
+  critic_warmup: null
+  residual: auto
+  init_from: null
+  env_set: null
   hyperparams: agents/hyperparams/ppo.yml
   no_progress: true
   rerun: false
@@ -117,17 +139,47 @@ env_config:
     online_metrics: true
     online_max_components: 1
     summary: false
+    weights: ''
+    memoise: false
+  pedestrians:
+    model: replay
+    interaction_radius: 4.0
+    rejoin_time: 1.2
+    max_speed: 2.0
+    time_horizon: 3.0
+    neighbour_distance: 3.0
+    robot_margin: 0.2
+    avoidance_weight: 1.0
+    rejoin_tolerance: 0.01
+    displace_arrivals: true
+  arrivals:
+    start_goal_clearance: 0.0
+    intangible_time: 0.0
   extra: {}
+machine:
+  python: 3.11.7
+  packages:
+    numpy: 2.4.6
+    torch: 2.13.0+cpu
+    stable-baselines3: 2.9.2
+    gymnasium: 1.4.0
+    numba: 0.68.1
+    pymunk: 7.4.0
+    scipy: 1.17.1
+  cpu: Intel(R) Xeon(R) Processor
+  blas: openblas 0.3.31.188.0 SkylakeX
+  cpu_count: 2
 result:
-  env_steps: 800768
-  wall_s: 1160.2
-  eval_s: 73.7
-  env_steps_per_s: 690.2
-  env_steps_per_s_excluding_eval: 737.0
+  env_steps: 100352
+  wall_s: 150.5
+  eval_s: 6.6
+  env_steps_per_s: 666.7
+  env_steps_per_s_excluding_eval: 697.5
+  pretrain_s: 125.0
   best:
-    timesteps: 320000
-    success: 0.46
-    collision: 0.46
+    timesteps: 20000
+    success: 0.56
+    collision: 0.44
 shipped:
-  from_run: runs/ppo2/eth_none_seed1
+  from_run: runs/sweep_5scenes/trials/eth_none_seed1/run
   checkpoint: final_model.zip

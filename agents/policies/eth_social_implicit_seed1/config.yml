@@ -2,8 +2,8 @@ algo: ppo
 env_id: CrowdNav-ETH-v0
 scene: eth
 seed: 1
-timesteps: 800000
-n_envs: 2
+timesteps: 100000
+n_envs: 1
 eval_freq: 20000
 n_eval_episodes: 50
 eval_seed: 1000000
@@ -24,6 +24,20 @@ hyperparams:
     - 128
     - 128
     log_std_init: -0.5
+    features_extractor: pedestrian_encoder
+    share_features_extractor: false
+pretrain:
+  expert: mpc
+  rounds: 4
+  steps_per_round: 20000
+  beta: 0.5
+  epochs: 6
+  batch_size: 256
+  learning_rate: 0.001
+  log_std: -1.0
+critic_warmup: 10
+init_from: null
+env_set: {}
 pipeline:
   predictor:
     type: social_implicit
@@ -53,19 +67,27 @@ pipeline:
 memo_forecasts: true
 forecaster_weights:
   path: predictor/weights/eth.pt
-  sha256: 31d6fac5c80cbfb4533d5d40057461fcdd6787906675ab6aec03b1067435f2c7
+  sha256: d8757ee699269b36f1473b3275659422fc44bdc1fe2e89682d2c3eaa0ec08741
   copy: forecaster.pt
 cli:
   env: CrowdNav-ETH-v0
-  timesteps: null
+  timesteps: 100000
   seed: 1
-  n_envs: null
+  n_envs: 1
   predictor: social_implicit
-  out: runs/ppo2/eth_social_implicit_seed1
+  out: runs/sweep_5scenes/trials/eth_social_implicit_seed1/run
   eval_freq: null
   eval_episodes: null
   memo_forecasts: auto
   forecaster_weights: null
+  pretrain: auto
+  expert: null
+  pretrain_rounds: null
+  pretrain_steps: null
+  critic_warmup: null
+  residual: auto
+  init_from: null
+  env_set: null
   hyperparams: agents/hyperparams/ppo.yml
   no_progress: true
   rerun: false
@@ -125,18 +147,48 @@ env_config:
     online_metrics: true
     online_max_components: 1
     summary: true
+    weights: ''
+    memoise: false
+  pedestrians:
+    model: replay
+    interaction_radius: 4.0
+    rejoin_time: 1.2
+    max_speed: 2.0
+    time_horizon: 3.0
+    neighbour_distance: 3.0
+    robot_margin: 0.2
+    avoidance_weight: 1.0
+    rejoin_tolerance: 0.01
+    displace_arrivals: true
+  arrivals:
+    start_goal_clearance: 0.0
+    intangible_time: 0.0
   extra: {}
+machine:
+  python: 3.11.7
+  packages:
+    numpy: 2.4.6
+    torch: 2.13.0+cpu
+    stable-baselines3: 2.9.2
+    gymnasium: 1.4.0
+    numba: 0.68.1
+    pymunk: 7.4.0
+    scipy: 1.17.1
+  cpu: Intel(R) Xeon(R) Processor
+  blas: openblas 0.3.31.188.0 SkylakeX
+  cpu_count: 2
 result:
-  env_steps: 800768
-  wall_s: 1587.5
-  eval_s: 117.2
-  env_steps_per_s: 504.4
-  env_steps_per_s_excluding_eval: 544.6
+  env_steps: 100352
+  wall_s: 189.5
+  eval_s: 9.5
+  env_steps_per_s: 529.6
+  env_steps_per_s_excluding_eval: 557.5
+  pretrain_s: 143.3
   best:
-    timesteps: 240000
-    success: 0.38
-    collision: 0.62
+    timesteps: 40000
+    success: 0.52
+    collision: 0.48
 shipped:
-  from_run: runs/ppo2/eth_social_implicit_seed1
+  from_run: runs/sweep_5scenes/trials/eth_social_implicit_seed1/run
   checkpoint: final_model.zip
   forecaster: forecaster.pt

@@ -1,0 +1,259 @@
+"""Expert warm start: behaviour cloning with DAgger-style relabelling, before PPO fine-tuning.
+
+The expert (a planner of :mod:`agents.planners`) labels every state the data collection visits
+with the action it would take there; :class:`ExpertLabel` computes that label inside each env
+worker (``info["expert_action"]``). Round 0 follows the expert; round ``i`` follows it with
+probability ``beta ** i`` per step and the learner otherwise (DAgger: the learner's own states get
+the expert's labels). After every round the policy's mean action is fitted to all labels so far
+(mean squared error, Adam). The ``imitation`` library was not used: its releases pin
+stable-baselines3 2.2 and gymnasium 0.29, this project runs SB3 2.9 and gymnasium 1.x.
+
+Experts: ``privileged`` (everyone's recorded future: an upper bound, see
+:mod:`agents.planners.privileged`) or ``mpc`` (the MPC on the env's own forecast clouds, which the
+env must therefore produce).
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.common import make_env
+from agents.residual import HINT_KEY, residual_target
+
+EXPERTS = ("privileged", "mpc")
+
+
+class ExpertLabel(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Adds ``info["expert_action"]`` (2,) in [-1, 1]: the expert's action for the observation
+    just returned. Wrap the raw env (before any observation pipeline): the ``mpc`` expert reads
+    the raw ``predictions``."""
+
+    def __init__(self, env: gym.Env, expert: str) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, expert=expert)
+        gym.Wrapper.__init__(self, env)
+        from agents.planners import MpcPolicy, PrivilegedPolicy
+
+        if expert not in EXPERTS:
+            raise ValueError(f"expert: expected one of {EXPERTS}, got {expert!r}")
+        if expert == "mpc":
+            if env.unwrapped.cfg.predictor.type == "none":
+                raise ValueError("expert 'mpc' needs forecast clouds: the env's predictor is 'none'")
+            self._policy: Any = MpcPolicy(env.unwrapped.cfg)
+        else:
+            self._policy = PrivilegedPolicy(env)
+
+    def _label(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, Any]:
+        info = dict(info)
+        info["expert_action"] = self._policy.predict(obs)[0]
+        return info
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        return obs, self._label(obs, info)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, self._label(obs, info)
+
+
+def make_labelled_env(
+    env_id: str, pipeline: Mapping[str, Any], expert: str, window: str | None = "train",
+    memo_forecasts: bool = False, forecaster_path: str | Path | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> gym.Env:
+    """:func:`agents.common.make_env` with :class:`ExpertLabel` under the observation pipeline
+    (``overrides``: scenario keywords merged last)."""
+    return make_env(env_id, pipeline, window, memo_forecasts, forecaster_path,
+                    inner_wrapper=lambda env: ExpertLabel(env, expert), **dict(overrides or {}))
+
+
+def labelled_env_factory(
+    env_id: str, pipeline: Mapping[str, Any], expert: str, window: str | None = "train",
+    memo_forecasts: bool = False, forecaster_path: str | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> Callable[[], gym.Env]:
+    """A picklable constructor of :func:`make_labelled_env` (for vector envs)."""
+
+    def _make() -> gym.Env:
+        return make_labelled_env(env_id, pipeline, expert, window, memo_forecasts, forecaster_path,
+                                 overrides)
+
+    return _make
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    """Warm-start settings (``--pretrain-*`` flags of ``agents/train_ppo.py``)."""
+
+    expert: str = "privileged"
+    rounds: int = 4  # data-collection rounds (round 0 follows the expert)
+    steps_per_round: int = 20_000  # env steps per round, all envs together
+    beta: float = 0.5  # round i follows the expert with probability beta ** i per step
+    epochs: int = 8  # passes over the aggregated data after each round
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    log_std: float = -1.0  # the policy's log std after cloning (PPO's exploration from there)
+
+    def __post_init__(self) -> None:
+        if self.expert not in EXPERTS:
+            raise ValueError(f"pretrain expert: expected one of {EXPERTS}, got {self.expert!r}")
+        if self.rounds < 1 or self.steps_per_round < 1 or self.epochs < 1 or self.batch_size < 1:
+            raise ValueError("pretrain rounds, steps_per_round, epochs and batch_size must be >= 1")
+        if not 0.0 <= self.beta <= 1.0:
+            raise ValueError(f"pretrain beta: must be in [0, 1], got {self.beta}")
+
+
+class Dataset:
+    """Aggregated (observation, expert action) pairs, observations as flat float32 dict entries."""
+
+    def __init__(self) -> None:
+        self.obs: dict[str, list[np.ndarray]] = {}
+        self.actions: list[np.ndarray] = []
+
+    def add(self, obs: Mapping[str, np.ndarray], actions: np.ndarray) -> None:
+        for key, value in obs.items():
+            self.obs.setdefault(key, []).append(np.asarray(value, dtype=np.float32).copy())
+        self.actions.append(np.asarray(actions, dtype=np.float32).copy())
+
+    def arrays(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        return ({k: np.concatenate(v) for k, v in self.obs.items()}, np.concatenate(self.actions))
+
+    def __len__(self) -> int:
+        return sum(len(a) for a in self.actions)
+
+
+def collect(
+    vec: Any, policy: Any, steps: int, beta: float, rng: np.random.Generator, dataset: Dataset,
+    obs: Mapping[str, np.ndarray], labels: np.ndarray,
+) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, float]]:
+    """Step the vector env ``steps`` times (all envs together, rounded up to whole vector steps)
+    following the expert with probability ``beta`` per env and step, else ``policy``'s
+    deterministic action; every visited observation goes into ``dataset`` with its expert
+    label (as the policy's action, :func:`policy_targets`). Returns the last observations and
+    labels and the finished episodes' outcome rates."""
+    n = vec.num_envs
+    outcomes = {"episodes": 0.0, "success": 0.0, "collision": 0.0}
+    for _ in range(-(-steps // n)):
+        targets = policy_targets(obs, labels)
+        dataset.add(obs, targets)
+        follow = rng.random(n) < beta
+        if follow.all():
+            actions = targets
+        else:
+            learner, _ = policy.predict(obs, deterministic=True)
+            actions = np.where(follow[:, None], targets, learner).astype(np.float32)
+        obs, _, dones, infos = vec.step(actions)
+        labels = np.stack([
+            (vec.reset_infos[i] if dones[i] else infos[i])["expert_action"] for i in range(n)
+        ]).astype(np.float32)
+        for i in np.flatnonzero(dones):
+            metrics = infos[i].get("episode_metrics")
+            if metrics is not None:
+                outcomes["episodes"] += 1
+                outcomes["success"] += float(metrics["success"])
+                outcomes["collision"] += float(metrics["collision"])
+    return obs, labels, outcomes
+
+
+def policy_targets(obs: Mapping[str, np.ndarray], labels: np.ndarray) -> np.ndarray:
+    """The policy actions that execute the expert's ``labels``: the labels themselves, or for a
+    residual policy (:mod:`agents.residual`) the corrections of the planner's proposals."""
+    if HINT_KEY in obs:
+        return residual_target(labels, obs[HINT_KEY])
+    return labels
+
+
+def fit(policy: Any, dataset: Dataset, cfg: PretrainConfig, rng: np.random.Generator,
+        progress: Callable[[int], None] | None = None) -> float:
+    """``cfg.epochs`` passes of mean-squared-error regression of the policy's mean action onto
+    the expert labels; returns the last epoch's mean loss."""
+    import torch
+
+    obs, actions = dataset.arrays()
+    params = [p for name, p in policy.named_parameters() if is_actor_parameter(name)]
+    optimiser = torch.optim.Adam(params, lr=cfg.learning_rate)
+    n = len(actions)
+    tensors = {k: torch.as_tensor(v) for k, v in obs.items()}
+    target = torch.as_tensor(actions)
+    policy.set_training_mode(True)
+    loss_value = float("nan")
+    for _ in range(cfg.epochs):
+        order = torch.as_tensor(rng.permutation(n))
+        total = 0.0
+        for start in range(0, n, cfg.batch_size):
+            idx = order[start:start + cfg.batch_size]
+            batch = {k: v[idx] for k, v in tensors.items()}
+            mean = policy.get_distribution(batch).distribution.mean
+            loss = torch.mean((mean - target[idx]) ** 2)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            total += float(loss.detach()) * len(idx)
+        loss_value = total / n
+        if progress is not None:
+            progress(1)
+    policy.set_training_mode(False)
+    return loss_value
+
+
+def is_actor_parameter(name: str) -> bool:
+    """Parameters of the action path (with separate extractors the critic's are left alone)."""
+    return not (name.startswith(("vf_features_extractor", "mlp_extractor.value_net", "value_net"))
+                or name == "log_std")
+
+
+def pretrain(
+    model: Any, vec: Any, cfg: PretrainConfig, seed: int, out: Path, log: Callable[[str], None] = print,
+    progress_bar: bool = True,
+) -> list[dict[str, Any]]:
+    """Behaviour cloning with DAgger rounds on ``vec`` (envs wrapped by :class:`ExpertLabel`);
+    writes ``pretrain.csv`` (one row per round) to ``out``, sets the policy's log std to
+    ``cfg.log_std`` and returns the rows."""
+    import torch
+    from tqdm.auto import tqdm
+
+    rng = np.random.default_rng(seed)
+    dataset = Dataset()
+    vec.seed(seed)
+    obs = vec.reset()
+    labels = np.stack([info["expert_action"] for info in vec.reset_infos]).astype(np.float32)
+    rows = []
+    bar = tqdm(total=cfg.rounds * cfg.epochs, desc="pretrain (BC/DAgger epochs)", disable=not progress_bar)
+    for r in range(cfg.rounds):
+        beta = cfg.beta ** r
+        start = time.perf_counter()
+        obs, labels, outcomes = collect(
+            vec, model.policy, cfg.steps_per_round, beta, rng, dataset, obs, labels
+        )
+        collect_s = time.perf_counter() - start
+        loss = fit(model.policy, dataset, cfg, rng, progress=bar.update)
+        fit_s = time.perf_counter() - start - collect_s
+        episodes = outcomes["episodes"]
+        row = {
+            "round": r, "beta": beta, "samples": len(dataset), "bc_loss": loss,
+            "episodes": int(episodes),
+            "success": outcomes["success"] / episodes if episodes else float("nan"),
+            "collision": outcomes["collision"] / episodes if episodes else float("nan"),
+            "collect_s": round(collect_s, 2), "fit_s": round(fit_s, 2),
+        }
+        rows.append(row)
+        log(f"pretrain round {r}: beta {beta:.3f}, {len(dataset)} samples, bc loss {loss:.4f}, "
+            f"collection success {row['success']:.2f} collision {row['collision']:.2f} "
+            f"({int(episodes)} episodes); {cfg.steps_per_round / collect_s:.0f} labelled env steps/s, "
+            f"{cfg.epochs * len(dataset) / fit_s:.0f} BC samples/s")
+    bar.close()
+    with torch.no_grad():
+        model.policy.log_std.fill_(cfg.log_std)
+    with open(out / "pretrain.csv", "w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return rows
