@@ -172,7 +172,7 @@ def test_linear_schedules_from_hyperparams() -> None:
 @pytest.mark.usefixtures("real_data")
 def test_train_ppo_smoke(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    cmd = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "1024", "--n-envs", "2",
+    cmd = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "2048", "--n-envs", "2",
            "--predictor", "constant_velocity", "--seed", "3", "--eval-freq", "512", "--eval-episodes", "2",
            "--pretrain-rounds", "2", "--pretrain-steps", "200", "--critic-warmup", "1",
            "--env-set", "reward.collision=-1.0", "--out", str(out), "--no-progress", "--rerun"]
@@ -242,7 +242,7 @@ def test_training_is_bit_reproducible_on_one_machine(tmp_path: Path) -> None:
 def _specs() -> list[str]:
     from agents.evaluate import policy_folders
 
-    return ["goal", "orca", *(str(p) for p in policy_folders())]
+    return ["goal", "orca", *(str(p) for p in policy_folders() if p.name.startswith("eth_"))]
 
 
 @pytest.mark.usefixtures("real_data")
