@@ -273,6 +273,11 @@ def main(argv: list[str] | None = None) -> Path:
         "policy": hp["policy"],
         "hyperparams": ppo_kwargs,
         "pretrain": dataclasses.asdict(pretrain_cfg) if pretrain_cfg else None,
+        # the clouds an mpc expert of a policy without forecasts planned on (expert_pipeline)
+        "expert_forecaster_weights": (
+            weights_fingerprint("social_implicit", scene_of(env_id))
+            if pretrain_cfg and expert_pipeline(pipeline, pretrain_cfg) is not pipeline else None
+        ),
         "critic_warmup": critic_warmup,
         "init_from": portable(args.init_from) if args.init_from is not None else None,
         "env_set": env_set,

@@ -196,6 +196,7 @@ def test_train_ppo_smoke(tmp_path: Path) -> None:
     assert float(rows[0]["timesteps"]) == 0  # the warm-started policy, before PPO
     assert cfg["pretrain"]["rounds"] == 2 and cfg["pretrain"]["expert"] == "mpc"
     assert cfg["env_set"] == {"reward": {"collision": -1.0}}
+    assert cfg["expert_forecaster_weights"] is None  # the mpc expert planned on the policy's own clouds
     with open(out / "pretrain.csv", newline="") as f:
         rounds = list(csv.DictReader(f))
     assert [float(r["beta"]) for r in rounds] == [1.0, 0.5]
