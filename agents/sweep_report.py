@@ -20,6 +20,7 @@ from typing import Any
 
 from agents.common import load_yaml
 from agents.compare import mcnemar_exact
+from agents.curves import read_csv
 from agents.evaluate import PRED_COLUMNS, _num, _rate, policy_label
 from agents.metrics import summarize
 from agents.sweep_grid import baseline_specs, scene_seeds, trial_name, trial_specs
@@ -144,10 +145,7 @@ def plot_curves(folder: Path, grid: dict[str, Any]) -> list[Path]:
         for i, predictor in enumerate(grid["predictors"]):
             for j, seed in enumerate(scene_seeds(grid, scene)):
                 path = folder / "trials" / trial_name(scene, predictor, int(seed)) / "run" / "evaluations.csv"
-                if not path.is_file():
-                    continue
-                with open(path, newline="", encoding="utf-8") as f:
-                    curve = list(csv.DictReader(f))
+                curve = read_csv(path)
                 if not curve:
                     continue
                 steps = [float(r["timesteps"]) for r in curve]

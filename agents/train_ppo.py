@@ -385,8 +385,9 @@ def pretrain_config(hp: dict[str, Any], args: argparse.Namespace) -> PretrainCon
     """The warm-start settings: ppo.yml's ``pretrain`` section with the CLI flags on top
     (``None``: no warm start)."""
     section = dict(hp.get("pretrain") or {})
-    method = section.pop("method", "none") if args.pretrain == "auto" else args.pretrain
-    section.pop("method", None)
+    method = section.pop("method", "none")
+    if args.pretrain != "auto":
+        method = args.pretrain
     if method == "none":
         return None
     if method != "bc":
