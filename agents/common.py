@@ -7,7 +7,10 @@ folder's ``config.yml``), so that evaluation rebuilds exactly what the policy wa
 * ``predictor``: the env's ``predictor`` override (``type``, ``summary``, ...);
 * ``keys``: the observation entries kept (:class:`gymnasium.wrappers.FilterObservation`);
 * ``scales``: per-key multiplicative factors (:class:`ScaleObservation`), so that every input is
-  of order one for the MLP.
+  of order one for the MLP;
+* ``residual`` (optional): the policy corrects the MPC's action (:mod:`agents.residual`);
+* ``actions`` (optional, default ``continuous``): ``fan``, the policy picks one of the MPC's
+  candidate velocities (:mod:`agents.fan_actions`).
 
 The ``none`` ablation keeps the same keys and scales minus the two forecast summaries.
 """
@@ -25,6 +28,7 @@ import yaml
 from gymnasium import spaces
 from gymnasium.wrappers import FilterObservation
 
+from agents.fan_actions import ACTION_MODES, FanActions
 from agents.residual import HINT_KEY, PlannerResidual
 from crowdenv.ids import ENV_IDS
 
@@ -57,12 +61,14 @@ def scene_of(env_id: str) -> str:
     return SCENES[bare]
 
 
-def pipeline_for(predictor: str, residual: bool = False) -> dict[str, Any]:
+def pipeline_for(predictor: str, residual: bool = False, actions: str = "continuous") -> dict[str, Any]:
     """The default observation pipeline for a PPO policy using forecasts from ``predictor``;
     ``residual``: the policy corrects the MPC's action (:mod:`agents.residual`), which plans on
-    the forecast clouds, or on the observed velocities for ``none``."""
+    the forecast clouds, or on the observed velocities for ``none``; ``actions``: ``continuous``
+    velocities or ``fan`` indices (:mod:`agents.fan_actions`)."""
     if predictor not in PREDICTORS:
         raise ValueError(f"predictor: expected one of {PREDICTORS}, got {predictor!r}")
+    _check_actions(actions, residual)
     keys = list(BASE_KEYS)
     if residual:
         keys.append(HINT_KEY)
@@ -76,7 +82,17 @@ def pipeline_for(predictor: str, residual: bool = False) -> dict[str, Any]:
     out: dict[str, Any] = {"predictor": pred, "keys": keys, "scales": scales}
     if residual:
         out["residual"] = "velocity" if predictor == "none" else "samples"
+    if actions != "continuous":
+        out["actions"] = actions
     return out
+
+
+def _check_actions(actions: str, residual: bool) -> None:
+    if actions not in ACTION_MODES:
+        raise ValueError(f"actions: expected one of {ACTION_MODES}, got {actions!r}")
+    if actions == "fan" and residual:
+        raise ValueError("actions 'fan' and a residual policy exclude each other: a fan index "
+                         "is a whole action, not a correction of the planner's")
 
 
 class ScaleObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
@@ -129,9 +145,14 @@ def env_overrides(
 
 def wrap_pipeline(env: gym.Env, pipeline: Mapping[str, Any]) -> gym.Env:
     """Apply the pipeline's planner residual (``residual``: a :class:`agents.residual.PlannerResidual`
-    source, absent or ``None`` for a plain policy), key filter and scaling to a made env."""
+    source, absent or ``None`` for a plain policy), action mode (``actions``), key filter and
+    scaling to a made env."""
+    actions = pipeline.get("actions", "continuous")
+    _check_actions(actions, bool(pipeline.get("residual")))
     if pipeline.get("residual"):
         env = PlannerResidual(env, pipeline["residual"])
+    if actions == "fan":
+        env = FanActions(env)
     env = FilterObservation(env, list(pipeline["keys"]))
     return ScaleObservation(env, pipeline["scales"])
 

@@ -18,7 +18,8 @@ def read_csv(path: Path) -> list[dict[str, str]]:
 def plot_run(run: Path, title: str | None = None) -> Path:
     """``<run>/curves.png``: evaluation success and collision rates against PPO env steps (the
     point at 0 is the policy right after the warm start, if any), and, with a warm start, the
-    success of each DAgger round's data collection (the expert's share falling)."""
+    success of each DAgger round's data collection (the expert's share falling) and the learner's
+    agreement with the expert where the expert avoided (``pretrain.csv``)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -42,6 +43,9 @@ def plot_run(run: Path, title: str | None = None) -> Path:
         bx.plot(x, [_float(r["success"]) for r in rounds], "-o", color="C2", label="success")
         bx.plot(x, [_float(r["collision"]) for r in rounds], "-o", color="C3", label="collision")
         bx.plot(x, [_float(r["beta"]) for r in rounds], ":", color="grey", label="expert share (beta)")
+        if "agreement_avoiding" in rounds[0]:  # runs before this column: not plotted
+            bx.plot(x, [_float(r["agreement_avoiding"]) for r in rounds], "--s", ms=4, color="C0",
+                    label="learner agrees with expert\n(where it avoids)")
         bx.set_xlabel("DAgger round")
         bx.set_ylabel("rate while collecting (training windows)")
         bx.set_ylim(-0.02, 1.02)

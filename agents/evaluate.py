@@ -120,6 +120,8 @@ def policy_label(spec: str) -> str:
     label = f"PPO ({cfg['pipeline']['predictor']['type']}, seed {cfg['seed']}"
     if cfg["pipeline"].get("residual"):
         label += ", residual"
+    if cfg["pipeline"].get("actions", "continuous") != "continuous":
+        label += f", {cfg['pipeline']['actions']} actions"
     if cfg.get("pretrain") or cfg.get("init_from"):
         label += ", BC"  # warm-started by behaviour cloning (agents/imitation.py)
     if int(cfg["timesteps"]) != int(load_hyperparams(cfg["env_id"])["n_timesteps"]):

@@ -5,7 +5,9 @@ with the action it would take there; :class:`ExpertLabel` computes that label in
 worker (``info["expert_action"]``). Round 0 follows the expert; round ``i`` follows it with
 probability ``beta ** i`` per step and the learner otherwise (DAgger: the learner's own states get
 the expert's labels). After every round the policy's mean action is fitted to all labels so far
-(mean squared error, Adam). The ``imitation`` library was not used: its releases pin
+(mean squared error, Adam), or, for a policy over the MPC's fan of candidate velocities
+(:mod:`agents.fan_actions`), its logits to the expert's candidate index (cross-entropy: a
+classification). The ``imitation`` library was not used: its releases pin
 stable-baselines3 2.2 and gymnasium 0.29, this project runs SB3 2.9 and gymnasium 1.x.
 
 Experts: ``privileged`` (everyone's recorded future: an upper bound, see
@@ -26,9 +28,15 @@ import gymnasium as gym
 import numpy as np
 
 from agents.common import make_env
-from agents.residual import HINT_KEY, residual_target
+from agents.fan_actions import fan_actions, nearest_fan_index
+from agents.residual import HINT_KEY, RESIDUAL_SCALE, residual_target
 
 EXPERTS = ("privileged", "mpc")
+#: a learner action counts as agreeing with the expert's when the executed velocities differ by at
+#: most this much (a fraction of max_speed) (``pretrain.csv``'s ``agreement`` columns)
+AGREEMENT_TOLERANCE = 0.3
+#: the expert's "go straight at the goal at full speed" action; any other label is an avoidance
+STRAIGHT_AHEAD = np.array([1.0, 0.0], dtype=np.float32)
 
 
 class ExpertLabel(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -119,9 +127,11 @@ class Dataset:
         self.actions: list[np.ndarray] = []
 
     def add(self, obs: Mapping[str, np.ndarray], actions: np.ndarray) -> None:
+        """Append a batch; ``actions`` float (N, 2) targets or int (N,) fan indices."""
         for key, value in obs.items():
             self.obs.setdefault(key, []).append(np.asarray(value, dtype=np.float32).copy())
-        self.actions.append(np.asarray(actions, dtype=np.float32).copy())
+        a = np.asarray(actions)
+        self.actions.append(a.astype(np.int64 if np.issubdtype(a.dtype, np.integer) else np.float32))
 
     def arrays(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
         return ({k: np.concatenate(v) for k, v in self.obs.items()}, np.concatenate(self.actions))
@@ -138,18 +148,29 @@ def collect(
     following the expert with probability ``beta`` per env and step, else ``policy``'s
     deterministic action; every visited observation goes into ``dataset`` with its expert
     label (as the policy's action, :func:`policy_targets`). Returns the last observations and
-    labels and the finished episodes' outcome rates."""
+    labels, the finished episodes' outcome rates and how often the learner's own action agreed
+    with the expert's on these states (before fitting them: a held-out measure; ``agreement``
+    over all steps, ``agreement_avoiding`` over the steps where the expert did not go straight
+    at the goal at full speed, ``avoiding`` their share). A ``Discrete`` action space (fan
+    actions) gets fan indices as targets."""
     n = vec.num_envs
+    discrete = isinstance(vec.action_space, gym.spaces.Discrete)
     outcomes = {"episodes": 0.0, "success": 0.0, "collision": 0.0}
+    agree = avoid = agree_avoid = total = 0
     for _ in range(-(-steps // n)):
-        targets = policy_targets(obs, labels)
+        targets = policy_targets(obs, labels, discrete=discrete)
         dataset.add(obs, targets)
         follow = rng.random(n) < beta
-        if follow.all():
-            actions = targets
-        else:
-            learner, _ = policy.predict(obs, deterministic=True)
-            actions = np.where(follow[:, None], targets, learner).astype(np.float32)
+        learner, _ = policy.predict(obs, deterministic=True)
+        learner = np.asarray(learner).reshape(targets.shape)
+        close = np.linalg.norm(executed_actions(obs, learner, discrete=discrete) - labels, axis=1) \
+            <= AGREEMENT_TOLERANCE
+        avoiding = np.linalg.norm(labels - STRAIGHT_AHEAD, axis=1) > 1e-3
+        total += n
+        agree += int(close.sum())
+        avoid += int(avoiding.sum())
+        agree_avoid += int((close & avoiding).sum())
+        actions = np.where(follow.reshape(-1, *[1] * (targets.ndim - 1)), targets, learner)
         obs, _, dones, infos = vec.step(actions)
         labels = np.stack([
             (vec.reset_infos[i] if dones[i] else infos[i])["expert_action"] for i in range(n)
@@ -160,12 +181,31 @@ def collect(
                 outcomes["episodes"] += 1
                 outcomes["success"] += float(metrics["success"])
                 outcomes["collision"] += float(metrics["collision"])
+    outcomes["agreement"] = agree / total if total else float("nan")
+    outcomes["avoiding"] = avoid / total if total else float("nan")
+    outcomes["agreement_avoiding"] = agree_avoid / avoid if avoid else float("nan")
     return obs, labels, outcomes
 
 
-def policy_targets(obs: Mapping[str, np.ndarray], labels: np.ndarray) -> np.ndarray:
-    """The policy actions that execute the expert's ``labels``: the labels themselves, or for a
-    residual policy (:mod:`agents.residual`) the corrections of the planner's proposals."""
+def executed_actions(obs: Mapping[str, np.ndarray], actions: np.ndarray, *, discrete: bool = False
+                     ) -> np.ndarray:
+    """(N, 2) in [-1, 1]: what the env executes for the policy's ``actions``: a fan index's
+    velocity, a residual correction added to the planner's proposal, or the action clipped."""
+    if discrete:
+        return fan_actions()[np.asarray(actions, dtype=np.int64).reshape(-1)]
+    a = np.asarray(actions, dtype=np.float32)
+    if HINT_KEY in obs:
+        return np.clip(np.asarray(obs[HINT_KEY]) + RESIDUAL_SCALE * a, -1.0, 1.0)
+    return np.clip(a, -1.0, 1.0)
+
+
+def policy_targets(obs: Mapping[str, np.ndarray], labels: np.ndarray, *, discrete: bool = False
+                   ) -> np.ndarray:
+    """The policy actions that execute the expert's ``labels``: the labels themselves, for a
+    residual policy (:mod:`agents.residual`) the corrections of the planner's proposals, or with
+    ``discrete`` (fan actions) the indices of the fan velocities closest to the labels."""
+    if discrete:
+        return nearest_fan_index(labels)
     if HINT_KEY in obs:
         return residual_target(labels, obs[HINT_KEY])
     return labels
@@ -174,8 +214,10 @@ def policy_targets(obs: Mapping[str, np.ndarray], labels: np.ndarray) -> np.ndar
 def fit(policy: Any, dataset: Dataset, cfg: PretrainConfig, rng: np.random.Generator,
         progress: Callable[[int], None] | None = None) -> float:
     """``cfg.epochs`` passes of mean-squared-error regression of the policy's mean action onto
-    the expert labels; returns the last epoch's mean loss."""
+    the expert labels, or of cross-entropy of a categorical policy's logits against the labels'
+    fan indices; returns the last epoch's mean loss."""
     import torch
+    import torch.nn.functional as F
 
     obs, actions = dataset.arrays()
     params = [p for name, p in policy.named_parameters() if is_actor_parameter(name)]
@@ -183,6 +225,7 @@ def fit(policy: Any, dataset: Dataset, cfg: PretrainConfig, rng: np.random.Gener
     n = len(actions)
     tensors = {k: torch.as_tensor(v) for k, v in obs.items()}
     target = torch.as_tensor(actions)
+    discrete = not torch.is_floating_point(target)
     policy.set_training_mode(True)
     loss_value = float("nan")
     for _ in range(cfg.epochs):
@@ -191,8 +234,11 @@ def fit(policy: Any, dataset: Dataset, cfg: PretrainConfig, rng: np.random.Gener
         for start in range(0, n, cfg.batch_size):
             idx = order[start:start + cfg.batch_size]
             batch = {k: v[idx] for k, v in tensors.items()}
-            mean = policy.get_distribution(batch).distribution.mean
-            loss = torch.mean((mean - target[idx]) ** 2)
+            dist = policy.get_distribution(batch).distribution
+            if discrete:
+                loss = F.cross_entropy(dist.logits, target[idx])
+            else:
+                loss = torch.mean((dist.mean - target[idx]) ** 2)
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -216,7 +262,8 @@ def pretrain(
 ) -> list[dict[str, Any]]:
     """Behaviour cloning with DAgger rounds on ``vec`` (envs wrapped by :class:`ExpertLabel`);
     writes ``pretrain.csv`` (one row per round) to ``out``, sets the policy's log std to
-    ``cfg.log_std`` and returns the rows."""
+    ``cfg.log_std`` (Gaussian policies; a categorical one keeps its fitted logits) and returns
+    the rows."""
     import torch
     from tqdm.auto import tqdm
 
@@ -242,16 +289,21 @@ def pretrain(
             "episodes": int(episodes),
             "success": outcomes["success"] / episodes if episodes else float("nan"),
             "collision": outcomes["collision"] / episodes if episodes else float("nan"),
+            "agreement": round(outcomes["agreement"], 4), "avoiding": round(outcomes["avoiding"], 4),
+            "agreement_avoiding": round(outcomes["agreement_avoiding"], 4),
             "collect_s": round(collect_s, 2), "fit_s": round(fit_s, 2),
         }
         rows.append(row)
         log(f"pretrain round {r}: beta {beta:.3f}, {len(dataset)} samples, bc loss {loss:.4f}, "
             f"collection success {row['success']:.2f} collision {row['collision']:.2f} "
-            f"({int(episodes)} episodes); {cfg.steps_per_round / collect_s:.0f} labelled env steps/s, "
+            f"({int(episodes)} episodes); learner agreed with the expert on {row['agreement']:.2f} of "
+            f"the new states, {row['agreement_avoiding']:.2f} where it avoided; "
+            f"{cfg.steps_per_round / collect_s:.0f} labelled env steps/s, "
             f"{cfg.epochs * len(dataset) / fit_s:.0f} BC samples/s")
     bar.close()
-    with torch.no_grad():
-        model.policy.log_std.fill_(cfg.log_std)
+    if hasattr(model.policy, "log_std"):
+        with torch.no_grad():
+            model.policy.log_std.fill_(cfg.log_std)
     with open(out / "pretrain.csv", "w", newline="", encoding="utf-8") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()

@@ -74,8 +74,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--which", choices=("best", "final", "pretrained"), default="final",
                     help="checkpoint: final, best, or pretrained (the warm start alone)")
     ap.add_argument("--name", default=None, help="folder name (default <scene>_<predictor>)")
+    ap.add_argument("--root", type=Path, default=POLICIES_DIR,
+                    help="where the folder goes (default agents/policies/, which evaluate.py "
+                    "lists by default; another root keeps a checkpoint out of the table)")
     args = ap.parse_args(argv)
-    print(ship(args.run, args.which, args.name))
+    print(ship(args.run, args.which, args.name, args.root))
 
 
 if __name__ == "__main__":

@@ -47,13 +47,14 @@ from agents.common import (
     shipped_weights,
     weights_fingerprint,
 )
+from agents.fan_actions import ACTION_MODES
 from agents.imitation import EXPERTS, PretrainConfig
 
 HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
 EVAL_SEED = 1_000_000  # evaluation-callback episode seeds (disjoint from evaluate.py's 0..N-1)
 # keys of the hyperparameter file that are not PPO constructor arguments
 RUN_KEYS = ("n_timesteps", "n_envs", "policy", "eval_freq", "n_eval_episodes", "pretrain", "critic_warmup",
-            "residual", "residual_log_std")
+            "residual", "residual_log_std", "actions")
 #: ``policy_kwargs.features_extractor`` names -> SB3 features extractor classes
 FEATURES_EXTRACTORS = {"pedestrian_encoder": "agents.encoder:PedestrianEncoder", "flatten": None}
 
@@ -197,6 +198,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--residual", choices=("auto", "on", "off"), default="auto",
                     help="the policy corrects the MPC's action (agents/residual.py); "
                     "auto: ppo.yml's residual")
+    ap.add_argument("--actions", choices=("auto", *ACTION_MODES), default="auto",
+                    help="'continuous' velocities, or 'fan': one of the MPC's candidate velocities "
+                    "(agents/fan_actions.py; cloned by classification); auto: ppo.yml's actions")
     ap.add_argument("--init-from", type=Path, default=None,
                     help="start from this model's policy (e.g. another run's pretrained_model.zip) "
                     "instead of a warm start")
@@ -246,7 +250,10 @@ def main(argv: list[str] | None = None) -> Path:
     log = Tee(out / "train_log")
 
     residual = args.residual == "on" or (args.residual == "auto" and bool(hp.get("residual", False)))
-    pipeline = pipeline_for(args.predictor, residual=residual)
+    actions = str(hp.get("actions", "continuous")) if args.actions == "auto" else args.actions
+    if actions not in ACTION_MODES:
+        raise ValueError(f"hyperparameter actions: expected one of {ACTION_MODES}, got {actions!r}")
+    pipeline = pipeline_for(args.predictor, residual=residual, actions=actions)
     memo = args.memo_forecasts == "on" or (
         args.memo_forecasts == "auto" and args.predictor == "social_implicit"
     )

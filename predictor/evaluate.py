@@ -212,6 +212,9 @@ def main(argv: list[str] | None = None) -> None:
                         "<folder>/<split>.pt)")
     p.add_argument("--cv-noise", type=float, default=0.3,
                    help="online only: constant-velocity velocity noise [m/s] (the env default)")
+    p.add_argument("--noise-factor", type=float, default=1.0,
+                   help="online only: multiply our input-noise factors (every observed-frame bin) "
+                        "by this, e.g. to trace ours' spread/accuracy trade-off against --cv-noise")
     p.add_argument("--models", default=None,
                    help="comma list of ours, official (table1 default ours,official) and cv "
                         "(online default ours,official,cv)")
@@ -228,6 +231,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--no-cache", action="store_true",
                    help="recompute results cached in <out>/cache (keyed by weights + settings)")
     a = p.parse_args(argv)
+    if not a.noise_factor > 0:
+        raise SystemExit(f"--noise-factor must be > 0, got {a.noise_factor}")
+    if a.noise_factor != 1.0 and a.protocol != "online":
+        raise SystemExit("--noise-factor applies to --protocol online only")
     torch.set_num_threads(a.threads)
     splits = list(SPLITS) if a.split == "all" else a.split.split(",")
     for s in splits:

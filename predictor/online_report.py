@@ -21,7 +21,9 @@ def _sampler(name: str, split: str, a: argparse.Namespace):
         path = a.weights
         if path is not None and Path(path).is_dir():
             path = Path(path) / f"{split}.pt"
-        return load_pretrained(split, path=path).predict
+        fc = load_pretrained(split, path=path)
+        fc.observed_noise = fc.observed_noise * a.noise_factor  # 1: the weights as shipped
+        return fc.predict
     if name == "official":
         return load_official(split).predict
     if name == "cv":
@@ -120,7 +122,7 @@ def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
     total = time.perf_counter() - t_all
     md = [f"Online protocol ({a.part}): cells ADE/FDE best of {a.bon_samples} [m], AMD/AMV "
           f"(Table-1 reading, {a.dist_samples} samples), KDE NLL [nats]; CV noise "
-          f"{a.cv_noise} m/s.", ""]
+          f"{a.cv_noise} m/s; our noise factors x{a.noise_factor:g}.", ""]
     md.append(summary_table(all_res))
     for s in splits:
         md.append(split_table(s, all_res[s]))
@@ -135,7 +137,8 @@ def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
     tmp = base.with_suffix(".json.tmp")
     tmp.write_text(json.dumps({
         "part": a.part, "bon_samples": a.bon_samples, "dist_samples": a.dist_samples,
-        "seed": a.seed, "cv_noise": a.cv_noise, "seconds": round(total, 1), "timing": timing,
+        "seed": a.seed, "cv_noise": a.cv_noise, "noise_factor": a.noise_factor,
+        "seconds": round(total, 1), "timing": timing,
         "results": all_res,
     }, indent=2, default=float))
     tmp.replace(base.with_suffix(".json"))

@@ -200,3 +200,21 @@ def test_per_agent_noise_factor_matches_the_model(zones: str) -> None:
                                   Forecaster(m).predict(hist, 4, 11, observed=observed))
     with pytest.raises(ValueError, match="observed"):
         fc.predict(hist, 4, 11, observed=np.zeros(5, dtype=int))
+
+
+def test_noise_factor_scales_our_input_noise_factors_only() -> None:
+    """``--noise-factor`` multiplies every observed-frame factor of our weights (the spread
+    knob of the online protocol) and is refused where it would not apply."""
+    import argparse
+
+    from predictor.evaluate import main
+    from predictor.inference import load_pretrained
+    from predictor.online_report import _sampler
+
+    shipped = load_pretrained("hotel").observed_noise
+    a = argparse.Namespace(weights=None, noise_factor=1.5, cv_noise=0.3)
+    np.testing.assert_allclose(_sampler("ours", "hotel", a).__self__.observed_noise, 1.5 * shipped)
+    with pytest.raises(SystemExit, match="online only"):
+        main(["--split", "hotel", "--noise-factor", "2"])
+    with pytest.raises(SystemExit, match="> 0"):
+        main(["--split", "hotel", "--protocol", "online", "--noise-factor", "0"])

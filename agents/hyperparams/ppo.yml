@@ -33,6 +33,7 @@ default:
   critic_warmup: 10       # PPO rollouts with the actor frozen after the warm start
   residual: false         # true: the policy corrects the MPC's action (agents/residual.py)
   residual_log_std: -1.5  # residual policies without a warm start: initial log std of the correction
+  actions: continuous     # or fan: one of the MPC's candidate velocities (agents/fan_actions.py)
   eval_freq: 20000        # env steps (all envs together) between evaluations
   n_eval_episodes: 50     # on the evaluation windows, fixed seeds
 # Per env id: every scene runs the defaults (no per-scene tuning was done; an entry here would

@@ -1,0 +1,62 @@
+"""Discrete robot actions: the MPC's candidate fan as a categorical action space.
+
+The MPC (:mod:`agents.planners.mpc`) picks one of a fixed fan of robot velocities (standing
+still, then ``speeds`` x ``headings`` around the goal direction). Cloned by a Gaussian policy
+fitted with mean squared error, its choices get averaged where it switches between candidates
+(dodge left or right), which is worst in the close encounters that decide collisions. With
+:class:`FanActions` the policy picks a fan index instead: behaviour cloning is a classification
+(cross-entropy, :func:`agents.imitation.fit`) and PPO fine-tunes a categorical policy, so a
+bimodal choice stays bimodal.
+
+Action ``i`` executes ``fan_actions()[i]``, a velocity over ``max_speed`` (in [-1, 1]) in the
+observation's robot frame (x towards the goal), exactly the MPC's candidate ``i``. Holonomic
+robots only, like the MPC.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from agents.planners.mpc import MpcParams, candidate_velocities
+
+ACTION_MODES = ("continuous", "fan")  #: a pipeline's ``actions``: Box velocities or fan indices
+
+
+def fan_actions(params: MpcParams | None = None) -> np.ndarray:
+    """(C, 2) float32 in [-1, 1]: the MPC's first-step candidates over ``max_speed``
+    (index 0 stands still)."""
+    return candidate_velocities(params or MpcParams(), 1.0).astype(np.float32)
+
+
+def nearest_fan_index(actions: np.ndarray, params: MpcParams | None = None) -> np.ndarray:
+    """(N,) int64 index of the fan action closest to each of ``actions`` (N, 2) (exact for the
+    MPC's own actions)."""
+    a = np.asarray(actions, dtype=np.float32)
+    if a.ndim != 2 or a.shape[1] != 2 or not np.all(np.isfinite(a)):
+        raise ValueError(f"actions: expected (N, 2) finite numbers, got shape {a.shape}")
+    fan = fan_actions(params)
+    d = ((a[:, None, :] - fan[None]) ** 2).sum(-1)
+    return d.argmin(1).astype(np.int64)
+
+
+class FanActions(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
+    """``Discrete(C)`` actions executed as the MPC's candidate velocities (see the module)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ActionWrapper.__init__(self, env)
+        kinematics = env.unwrapped.cfg.robot.kinematics
+        if kinematics != "holonomic":
+            raise ValueError(f"fan actions need robot.kinematics 'holonomic', got {kinematics!r}")
+        self._fan = fan_actions()
+        self.action_space = spaces.Discrete(len(self._fan))
+
+    def action(self, action: Any) -> np.ndarray:
+        a = np.asarray(action)
+        if a.size != 1 or not np.issubdtype(a.dtype, np.integer) or not 0 <= int(a) < len(self._fan):
+            raise ValueError(f"fan action: expected one integer in [0, {len(self._fan)}), got {action!r}")
+        return self._fan[int(a)].copy()

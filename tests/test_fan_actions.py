@@ -1,0 +1,182 @@
+"""Fan actions (agents/fan_actions.py): a categorical policy over the MPC's candidate velocities,
+cloned by classification; and the warm start's agreement measure."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from agents.common import make_env, pipeline_for
+from agents.fan_actions import FanActions, fan_actions, nearest_fan_index
+from agents.imitation import Dataset, PretrainConfig, executed_actions, fit, policy_targets
+from agents.planners.mpc import MpcParams, candidate_velocities
+from agents.residual import HINT_KEY
+
+
+def test_fan_is_the_mpc_candidates_over_max_speed() -> None:
+    fan = fan_actions()
+    p = MpcParams()
+    assert fan.shape == (1 + len(p.speeds) * p.headings, 2) and fan.dtype == np.float32
+    np.testing.assert_allclose(fan * 1.5, candidate_velocities(p, 1.5), rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(fan[0], [0.0, 0.0])  # index 0 stands still
+    assert np.all(np.abs(fan) <= 1.0)
+    np.testing.assert_array_equal(nearest_fan_index(fan), np.arange(len(fan)))
+    # a label off the fan goes to its nearest candidate: straight ahead at full speed
+    straight = int(np.argmax(fan[:, 0]))
+    assert nearest_fan_index(np.array([[0.97, 0.01]]))[0] == straight
+    with pytest.raises(ValueError, match="actions"):
+        nearest_fan_index(np.array([[np.nan, 0.0]]))
+
+
+def test_fan_targets_and_executed_actions_round_trip() -> None:
+    fan = fan_actions()
+    idx = np.array([0, 5, 40, 96])
+    targets = policy_targets({}, fan[idx], discrete=True)
+    np.testing.assert_array_equal(targets, idx)
+    np.testing.assert_array_equal(executed_actions({}, targets, discrete=True), fan[idx])
+    hint = np.array([[0.5, 0.0], [0.9, 0.9]], dtype=np.float32)  # residual: hint + 2a, clipped
+    np.testing.assert_allclose(executed_actions({HINT_KEY: hint}, np.array([[0.1, 0.2], [0.5, 0.5]])),
+                               [[0.7, 0.4], [1.0, 1.0]], rtol=1e-6)
+
+
+def test_fan_and_residual_exclude_each_other() -> None:
+    with pytest.raises(ValueError, match="exclude each other"):
+        pipeline_for("social_implicit", residual=True, actions="fan")
+    with pytest.raises(ValueError, match="actions"):
+        pipeline_for("none", actions="discrete")
+    assert pipeline_for("none", actions="fan")["actions"] == "fan"
+    assert "actions" not in pipeline_for("none")  # the default stays as it was stored before
+
+
+@pytest.mark.usefixtures("real_data")
+def test_fan_env_executes_the_candidate_and_passes_the_checkers() -> None:
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = make_env("CrowdNav-ETH-v0", pipeline_for("none", actions="fan"), "train")
+    assert env.action_space == gym.spaces.Discrete(len(fan_actions()))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*different from the unwrapped version")
+        check_env(env, skip_render_check=True)
+        sb3_check_env(env, warn=True)
+    # index i drives exactly like the continuous action fan[i]
+    raw = gym.make("CrowdNav-ETH-v0", config={"predictor": {"type": "none"}, "window": "train"})
+    env.reset(seed=3)
+    raw.reset(seed=3)
+    for i in (12, 0, 50, 96, 7):
+        env.step(i)
+        raw.step(fan_actions()[i])
+        np.testing.assert_array_equal(env.unwrapped.world.robot_position, raw.unwrapped.world.robot_position)
+    for bad in (97, -1, 2.5, np.array([1, 2])):
+        with pytest.raises(ValueError, match="fan action"):
+            env.step(bad)
+
+
+@pytest.mark.usefixtures("real_data")
+def test_fan_actions_need_a_holonomic_robot() -> None:
+    env = gym.make("CrowdNav-ETH-v0", robot={"kinematics": "unicycle"})
+    with pytest.raises(ValueError, match="holonomic"):
+        FanActions(env)
+
+
+def test_fit_classifies_the_fan_index() -> None:
+    """A known answer: a fan index that is a fixed function of the observation is learnt by
+    cross-entropy (the loss falls by far, the argmax matches), and only the actor moves."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import DummyVecEnv
+
+    from tests.test_warm_start import _space
+
+    class Toy(gym.Env):
+        observation_space = _space(False)
+        action_space = gym.spaces.Discrete(len(fan_actions()))
+
+        def reset(self, *, seed=None, options=None):  # noqa: ANN001, ANN202
+            super().reset(seed=seed)
+            return self.observation_space.sample(), {}
+
+        def step(self, action):  # noqa: ANN001, ANN202
+            return self.observation_space.sample(), 0.0, True, False, {}
+
+    torch.manual_seed(0)
+    model = PPO("MultiInputPolicy", DummyVecEnv([Toy]), device="cpu", seed=0,
+                policy_kwargs={"share_features_extractor": False})
+    rng = np.random.default_rng(0)
+    obs = {k: rng.uniform(-1, 1, (2048, s.shape[0])).astype(np.float32)
+           for k, s in Toy.observation_space.spaces.items()}
+    obs["pedestrian_mask"] = (obs["pedestrian_mask"] > 0).astype(np.float32)
+    labels = np.where(obs["robot"][:, :1] > 0, 3, 60).repeat(1, 1).reshape(-1)  # two classes
+    data = Dataset()
+    data.add(obs, labels.astype(np.int64))
+    assert data.arrays()[1].dtype == np.int64
+    critic = {k: v.clone() for k, v in model.policy.state_dict().items() if "value" in k or "vf_" in k}
+    first = fit(model.policy, data, PretrainConfig(epochs=1), rng)
+    last = fit(model.policy, data, PretrainConfig(epochs=20), rng)
+    assert last < 0.1 * first, (first, last)
+    pred, _ = model.policy.predict(obs, deterministic=True)
+    assert np.mean(pred == labels) > 0.95
+    after = model.policy.state_dict()
+    assert critic and all(torch.equal(after[k], v) for k, v in critic.items())
+
+
+@pytest.mark.usefixtures("real_data")
+def test_collection_measures_the_learners_agreement_with_the_expert() -> None:
+    """A learner that always goes straight at the goal at full speed agrees with the expert on
+    every step where the expert does too, so agreement = (1 - avoiding) + avoiding x
+    agreement_avoiding with agreement >= 1 - avoiding; the fan targets are indices."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.imitation import collect, labelled_env_factory
+
+    straight = int(np.argmax(fan_actions()[:, 0]))
+
+    class Straight:
+        def predict(self, obs, deterministic=True):  # noqa: ANN001, ANN201
+            return np.full(len(obs["robot"]), straight), None
+
+    pipe = pipeline_for("constant_velocity", actions="fan")
+    vec = DummyVecEnv([labelled_env_factory("CrowdNav-ETH-v0", pipe, "mpc", "train") for _ in range(2)])
+    vec.seed(1)
+    obs = vec.reset()
+    labels = np.stack([i["expert_action"] for i in vec.reset_infos]).astype(np.float32)
+    data = Dataset()
+    _, _, out = collect(vec, Straight(), 200, 0.0, np.random.default_rng(0), data, obs, labels)
+    vec.close()
+    assert 0.0 < out["avoiding"] < 1.0
+    assert out["agreement"] >= 1.0 - out["avoiding"] - 1e-9
+    assert out["agreement"] == pytest.approx(
+        1.0 - out["avoiding"] + out["avoiding"] * out["agreement_avoiding"])
+    assert data.arrays()[1].dtype == np.int64 and data.arrays()[1].max() < len(fan_actions())
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
+def test_fan_policy_trains_ships_and_evaluates(tmp_path) -> None:  # noqa: ANN001
+    """``--actions fan`` end to end: the warm start classifies (integer targets, no log std), the
+    pipeline is recorded, the shipped folder rebuilds the fan env in ``evaluate.py`` and the label
+    says what the policy is."""
+    import csv
+
+    from agents import train_ppo
+    from agents.common import load_yaml
+    from agents.evaluate import episode_results, policy_label
+    from agents.ship import ship
+
+    run = train_ppo.main(["--timesteps", "512", "--n-envs", "1", "--predictor", "constant_velocity",
+                          "--actions", "fan", "--pretrain-rounds", "2", "--pretrain-steps", "200",
+                          "--critic-warmup", "1", "--eval-freq", "512", "--eval-episodes", "1",
+                          "--out", str(tmp_path / "run"), "--no-progress"])
+    cfg = load_yaml(run / "config.yml")
+    assert cfg["pipeline"]["actions"] == "fan"
+    with open(run / "pretrain.csv", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 and all(0.0 <= float(r["agreement"]) <= 1.0 for r in rows)
+    folder = ship(run, "final", name="eth_cv_fan", root=tmp_path)
+    assert policy_label(str(folder)).startswith("PPO (constant_velocity, seed 0, fan actions")
+    results = episode_results(str(folder), "eth", [0, 1])
+    assert len(results) == 2
