@@ -151,7 +151,8 @@ def collect(
     labels, the finished episodes' outcome rates and how often the learner's own action agreed
     with the expert's on these states (before fitting them: a held-out measure; ``agreement``
     over all steps, ``agreement_avoiding`` over the steps where the expert did not go straight
-    at the goal at full speed, ``avoiding`` their share). A ``Discrete`` action space (fan
+    at the goal at full speed, ``avoiding`` their share; NaN when ``beta`` is 1: the expert
+    drives and the learner is not asked). A ``Discrete`` action space (fan
     actions) gets fan indices as targets."""
     n = vec.num_envs
     discrete = isinstance(vec.action_space, gym.spaces.Discrete)
@@ -161,16 +162,19 @@ def collect(
         targets = policy_targets(obs, labels, discrete=discrete)
         dataset.add(obs, targets)
         follow = rng.random(n) < beta
-        learner, _ = policy.predict(obs, deterministic=True)
-        learner = np.asarray(learner).reshape(targets.shape)
-        close = np.linalg.norm(executed_actions(obs, learner, discrete=discrete) - labels, axis=1) \
-            <= AGREEMENT_TOLERANCE
-        avoiding = np.linalg.norm(labels - STRAIGHT_AHEAD, axis=1) > 1e-3
-        total += n
-        agree += int(close.sum())
-        avoid += int(avoiding.sum())
-        agree_avoid += int((close & avoiding).sum())
-        actions = np.where(follow.reshape(-1, *[1] * (targets.ndim - 1)), targets, learner)
+        if beta >= 1.0:  # the expert drives every step (round 0): no learner action needed
+            actions = targets
+        else:
+            learner, _ = policy.predict(obs, deterministic=True)
+            learner = np.asarray(learner).reshape(targets.shape)
+            close = np.linalg.norm(executed_actions(obs, learner, discrete=discrete) - labels,
+                                   axis=1) <= AGREEMENT_TOLERANCE
+            avoiding = np.linalg.norm(labels - STRAIGHT_AHEAD, axis=1) > 1e-3
+            total += n
+            agree += int(close.sum())
+            avoid += int(avoiding.sum())
+            agree_avoid += int((close & avoiding).sum())
+            actions = np.where(follow.reshape(-1, *[1] * (targets.ndim - 1)), targets, learner)
         obs, _, dones, infos = vec.step(actions)
         labels = np.stack([
             (vec.reset_infos[i] if dones[i] else infos[i])["expert_action"] for i in range(n)
@@ -294,10 +298,12 @@ def pretrain(
             "collect_s": round(collect_s, 2), "fit_s": round(fit_s, 2),
         }
         rows.append(row)
+        agreement = ("expert-driven" if np.isnan(row["agreement"]) else
+                     f"learner agreed with the expert on {row['agreement']:.2f} of the new states, "
+                     f"{row['agreement_avoiding']:.2f} where it avoided")
         log(f"pretrain round {r}: beta {beta:.3f}, {len(dataset)} samples, bc loss {loss:.4f}, "
             f"collection success {row['success']:.2f} collision {row['collision']:.2f} "
-            f"({int(episodes)} episodes); learner agreed with the expert on {row['agreement']:.2f} of "
-            f"the new states, {row['agreement_avoiding']:.2f} where it avoided; "
+            f"({int(episodes)} episodes); {agreement}; "
             f"{cfg.steps_per_round / collect_s:.0f} labelled env steps/s, "
             f"{cfg.epochs * len(dataset) / fit_s:.0f} BC samples/s")
     bar.close()

@@ -90,25 +90,15 @@ def test_fit_classifies_the_fan_index() -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import DummyVecEnv
 
-    from tests.test_warm_start import _space
+    from tests.test_warm_start import _space, toy_env
 
-    class Toy(gym.Env):
-        observation_space = _space(False)
-        action_space = gym.spaces.Discrete(len(fan_actions()))
-
-        def reset(self, *, seed=None, options=None):  # noqa: ANN001, ANN202
-            super().reset(seed=seed)
-            return self.observation_space.sample(), {}
-
-        def step(self, action):  # noqa: ANN001, ANN202
-            return self.observation_space.sample(), 0.0, True, False, {}
-
+    Toy = toy_env(_space(False), gym.spaces.Discrete(len(fan_actions())))
     torch.manual_seed(0)
     model = PPO("MultiInputPolicy", DummyVecEnv([Toy]), device="cpu", seed=0,
                 policy_kwargs={"share_features_extractor": False})
     rng = np.random.default_rng(0)
     obs = {k: rng.uniform(-1, 1, (2048, s.shape[0])).astype(np.float32)
-           for k, s in Toy.observation_space.spaces.items()}
+           for k, s in _space(False).spaces.items()}
     obs["pedestrian_mask"] = (obs["pedestrian_mask"] > 0).astype(np.float32)
     labels = np.where(obs["robot"][:, :1] > 0, 3, 60).repeat(1, 1).reshape(-1)  # two classes
     data = Dataset()
@@ -175,7 +165,8 @@ def test_fan_policy_trains_ships_and_evaluates(tmp_path) -> None:  # noqa: ANN00
     assert cfg["pipeline"]["actions"] == "fan"
     with open(run / "pretrain.csv", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 2 and all(0.0 <= float(r["agreement"]) <= 1.0 for r in rows)
+    assert len(rows) == 2 and rows[0]["agreement"] == "nan"  # round 0: the expert drives
+    assert 0.0 <= float(rows[1]["agreement"]) <= 1.0
     folder = ship(run, "final", name="eth_cv_fan", root=tmp_path)
     assert policy_label(str(folder)).startswith("PPO (constant_velocity, seed 0, fan actions")
     results = episode_results(str(folder), "eth", [0, 1])

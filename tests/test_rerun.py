@@ -56,3 +56,38 @@ def test_recording_has_the_scene_and_sample_clouds(tmp_path: Path) -> None:
 def test_record_cli_rejects_unknown_policy(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="--policy"):
         record("CrowdNav-ETH-v0", str(tmp_path / "missing.zip"), 1, tmp_path / "x.rrd")
+
+
+def test_reset_clears_the_last_episodes_scene_entity_by_entity() -> None:
+    """Every scene entity logged in an episode gets a flat ``Clear`` at the next reset (rerun
+    deprecates the recursive clear of ``world``); metrics are kept."""
+    import gymnasium as gym
+    import numpy as np
+    import rerun as rr
+
+    from crowdenv.wrappers.rerun_recorder import RerunRecorder
+
+    class Capture:
+        def __init__(self) -> None:
+            self.calls: list[tuple[str, object]] = []
+
+        def log(self, path: str, data: object) -> None:
+            self.calls.append((path, data))
+
+        def set_time(self, *args: object, **kwargs: object) -> None:
+            pass
+
+        def flush(self) -> None:
+            pass
+
+    cap = Capture()
+    env = RerunRecorder(gym.make("CrowdNav-Zara2-v0", predictor="constant_velocity"), recording=cap)
+    env.reset(seed=1)
+    for _ in range(5):
+        env.step(np.zeros(2, dtype=np.float32))
+    logged = {p for p, d in cap.calls if p.startswith("world") and not isinstance(d, rr.Clear)}
+    start = len(cap.calls)
+    env.reset(seed=2)
+    cleared = [p for p, d in cap.calls[start:] if isinstance(d, rr.Clear)]
+    assert logged and set(cleared) == logged and "world" not in cleared
+    assert "world/predictions/t12" in logged and not any(p.startswith("metrics") for p in cleared)

@@ -36,6 +36,24 @@ def _batch(space: gym.spaces.Dict, n_peds: list[int], seed: int = 0) -> dict[str
     return out
 
 
+def toy_env(observation_space: gym.spaces.Space, action_space: gym.spaces.Space) -> type[gym.Env]:
+    """A one-step env class with random observations (for fitting policies on made-up data)."""
+
+    class Toy(gym.Env):
+        def __init__(self) -> None:
+            self.observation_space = observation_space
+            self.action_space = action_space
+
+        def reset(self, *, seed=None, options=None):  # noqa: ANN001, ANN202
+            super().reset(seed=seed)
+            return self.observation_space.sample(), {}
+
+        def step(self, action):  # noqa: ANN001, ANN202
+            return self.observation_space.sample(), 0.0, True, False, {}
+
+    return Toy
+
+
 def _permute(obs: dict[str, torch.Tensor], order: list[int]) -> dict[str, torch.Tensor]:
     out = dict(obs)
     for key in ("pedestrians", "prediction_mean", "prediction_cov", "pedestrian_mask"):
@@ -115,17 +133,7 @@ def test_fit_regresses_the_mean_action_onto_the_labels() -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import DummyVecEnv
 
-    class Toy(gym.Env):
-        observation_space = _space(True)
-        action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
-
-        def reset(self, *, seed=None, options=None):  # noqa: ANN001, ANN202
-            super().reset(seed=seed)
-            return self.observation_space.sample(), {}
-
-        def step(self, action):  # noqa: ANN001, ANN202
-            return self.observation_space.sample(), 0.0, True, False, {}
-
+    Toy = toy_env(_space(True), gym.spaces.Box(-1.0, 1.0, (2,), np.float32))
     torch.manual_seed(0)
     model = PPO("MultiInputPolicy", DummyVecEnv([Toy]), device="cpu", seed=0,
                 policy_kwargs={"features_extractor_class": PedestrianEncoder,
@@ -133,7 +141,7 @@ def test_fit_regresses_the_mean_action_onto_the_labels() -> None:
     rng = np.random.default_rng(0)
     data = Dataset()
     obs = {k: rng.uniform(-1, 1, (2048, s.shape[0])).astype(np.float32)
-           for k, s in Toy.observation_space.spaces.items()}
+           for k, s in _space(True).spaces.items()}
     obs["pedestrian_mask"] = (obs["pedestrian_mask"] > 0).astype(np.float32)
     labels = np.tanh(obs["robot"][:, :2] * 2.0)  # the robot's own features decide
     data.add(obs, labels)

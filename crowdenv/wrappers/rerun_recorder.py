@@ -65,6 +65,7 @@ class RerunRecorder(gym.Wrapper):
         self._t0 = 0.0
         self._step = 0
         self._history: list[tuple[int, np.ndarray, np.ndarray]] = []  # (step k, ids, samples)
+        self._world_paths: set[str] = set()  # scene entities logged so far (cleared on reset)
 
     @property
     def _active(self) -> bool:
@@ -81,7 +82,8 @@ class RerunRecorder(gym.Wrapper):
         self._history.clear()
         if self._active:
             self._set_time()
-            self.rec.log("world", self._rr.Clear(recursive=True))
+            for path in sorted(self._world_paths):  # the last episode's scene, entity by entity
+                self.rec.log(path, self._rr.Clear(recursive=False))
             self._log_scene(info)
         return obs, info
 
@@ -105,19 +107,24 @@ class RerunRecorder(gym.Wrapper):
         self.rec.set_time("episode", sequence=self.episode)
         self.rec.set_time("step", sequence=self._step)
 
+    def _world(self, path: str, data: Any) -> None:
+        """Log ``data`` to the scene entity ``path`` (remembered, to be cleared on reset)."""
+        self._world_paths.add(path)
+        self.rec.log(path, data)
+
     def _log_scene(self, info: dict[str, Any]) -> None:
         rr, rec = self._rr, self.rec
         snap = self.env.unwrapped.snapshot()
         x0, y0, x1, y1 = snap["bounds"]
-        rec.log(
+        self._world(
             "world/bounds",
             rr.LineStrips2D([[[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]], colors=[120, 120, 120]),
         )
         if snap["walls"]:
-            rec.log("world/walls", rr.LineStrips2D([[[a, b], [c, d]] for a, b, c, d in snap["walls"]]))
+            self._world("world/walls", rr.LineStrips2D([[[a, b], [c, d]] for a, b, c, d in snap["walls"]]))
         ids = snap["pedestrian_ids"]
         colours = np.array([id_colour(i) for i in ids], dtype=np.uint8).reshape(-1, 4)
-        rec.log(
+        self._world(
             "world/pedestrians",
             rr.Points2D(
                 snap["pedestrian_positions"],
@@ -127,20 +134,20 @@ class RerunRecorder(gym.Wrapper):
             ),
         )
         strips = [h[v] for h, v in zip(snap["histories"], snap["history_valid"], strict=True)]
-        rec.log("world/histories", rr.LineStrips2D(strips, colors=colours, radii=0.03))
+        self._world("world/histories", rr.LineStrips2D(strips, colors=colours, radii=0.03))
         if "forecast" in snap:
             self._log_forecast(snap)
         pos = snap["robot_position"]
         heading = snap["robot_heading"]
-        rec.log("world/robot", rr.Points2D([pos], radii=snap["robot_radius"], colors=[220, 60, 40]))
-        rec.log(
+        self._world("world/robot", rr.Points2D([pos], radii=snap["robot_radius"], colors=[220, 60, 40]))
+        self._world(
             "world/robot/heading",
             rr.Arrows2D(origins=[pos], vectors=[[0.6 * np.cos(heading), 0.6 * np.sin(heading)]]),
         )
-        rec.log("world/robot/path", rr.LineStrips2D([snap["robot_path"]], colors=[240, 140, 120]))
-        rec.log("world/goal", rr.Points2D([snap["goal"]], radii=0.2, colors=[40, 160, 60]))
+        self._world("world/robot/path", rr.LineStrips2D([snap["robot_path"]], colors=[240, 140, 120]))
+        self._world("world/goal", rr.Points2D([snap["goal"]], radii=0.2, colors=[40, 160, 60]))
         if info.get("collision"):
-            rec.log("world/collisions", rr.Points2D([pos], radii=0.5, colors=[255, 0, 0, 120]))
+            self._world("world/collisions", rr.Points2D([pos], radii=0.5, colors=[255, 0, 0, 120]))
             who = info.get("collided_with", ["a wall"])
             rec.log(
                 "events",
@@ -148,7 +155,7 @@ class RerunRecorder(gym.Wrapper):
             )
 
     def _log_forecast(self, snap: dict[str, Any]) -> None:
-        rr, rec = self._rr, self.rec
+        rr = self._rr
         ids, samples = snap["forecast_ids"], snap["forecast"]  # (N,), (N, T, S, 2)
         k = int(round(snap["time"] / ANNOTATION_DT))
         if self._history and self._history[-1][0] == k:
@@ -158,7 +165,7 @@ class RerunRecorder(gym.Wrapper):
         for t in range(horizon):
             alpha = int(200 - 150 * t / max(1, horizon - 1))
             colours = np.repeat(np.array([id_colour(i, alpha) for i in ids], dtype=np.uint8), s, axis=0)
-            rec.log(
+            self._world(
                 f"world/predictions/t{t + 1:02d}",
                 rr.Points2D(samples[:, t].reshape(-1, 2), radii=0.04, colors=colours.reshape(-1, 4)),
             )
@@ -172,7 +179,7 @@ class RerunRecorder(gym.Wrapper):
             steps = np.arange(k - horizon + 1, k + 1)
             truth = replay.positions[steps[None, :], cols[:, None]]
             full = replay.present[steps[None, :], cols[:, None]].all(axis=1)
-            rec.log(
+            self._world(
                 "world/ground_truth",
                 rr.LineStrips2D(list(truth[full]), colors=[0, 0, 0, 160], radii=0.03),
             )
