@@ -32,6 +32,13 @@ def fan_actions(params: MpcParams | None = None) -> np.ndarray:
     return candidate_velocities(params or MpcParams(), 1.0).astype(np.float32)
 
 
+def straight_ahead(params: MpcParams | None = None) -> np.ndarray:
+    """(2,) float32: the fan's fastest candidate straight at the goal (what the MPC does when
+    nothing is in the way)."""
+    fan = fan_actions(params)
+    return fan[int(np.argmax(fan[:, 0]))].copy()
+
+
 def nearest_fan_index(actions: np.ndarray, params: MpcParams | None = None) -> np.ndarray:
     """(N,) int64 index of the fan action closest to each of ``actions`` (N, 2) (exact for the
     MPC's own actions)."""

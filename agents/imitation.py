@@ -28,15 +28,13 @@ import gymnasium as gym
 import numpy as np
 
 from agents.common import make_env
-from agents.fan_actions import fan_actions, nearest_fan_index
-from agents.residual import HINT_KEY, RESIDUAL_SCALE, residual_target
+from agents.fan_actions import fan_actions, nearest_fan_index, straight_ahead
+from agents.residual import HINT_KEY, residual_executed, residual_target
 
 EXPERTS = ("privileged", "mpc")
 #: a learner action counts as agreeing with the expert's when the executed velocities differ by at
 #: most this much (a fraction of max_speed) (``pretrain.csv``'s ``agreement`` columns)
 AGREEMENT_TOLERANCE = 0.3
-#: the expert's "go straight at the goal at full speed" action; any other label is an avoidance
-STRAIGHT_AHEAD = np.array([1.0, 0.0], dtype=np.float32)
 
 
 class ExpertLabel(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -158,10 +156,11 @@ def collect(
     discrete = isinstance(vec.action_space, gym.spaces.Discrete)
     outcomes = {"episodes": 0.0, "success": 0.0, "collision": 0.0}
     agree = avoid = agree_avoid = total = 0
+    straight = straight_ahead()  # any other expert label is an avoidance
     for _ in range(-(-steps // n)):
         targets = policy_targets(obs, labels, discrete=discrete)
         dataset.add(obs, targets)
-        follow = rng.random(n) < beta
+        follow = rng.random(n) < beta  # drawn in every round: the same stream whatever beta
         if beta >= 1.0:  # the expert drives every step (round 0): no learner action needed
             actions = targets
         else:
@@ -169,7 +168,7 @@ def collect(
             learner = np.asarray(learner).reshape(targets.shape)
             close = np.linalg.norm(executed_actions(obs, learner, discrete=discrete) - labels,
                                    axis=1) <= AGREEMENT_TOLERANCE
-            avoiding = np.linalg.norm(labels - STRAIGHT_AHEAD, axis=1) > 1e-3
+            avoiding = np.linalg.norm(labels - straight, axis=1) > 1e-3
             total += n
             agree += int(close.sum())
             avoid += int(avoiding.sum())
@@ -197,10 +196,9 @@ def executed_actions(obs: Mapping[str, np.ndarray], actions: np.ndarray, *, disc
     velocity, a residual correction added to the planner's proposal, or the action clipped."""
     if discrete:
         return fan_actions()[np.asarray(actions, dtype=np.int64).reshape(-1)]
-    a = np.asarray(actions, dtype=np.float32)
     if HINT_KEY in obs:
-        return np.clip(np.asarray(obs[HINT_KEY]) + RESIDUAL_SCALE * a, -1.0, 1.0)
-    return np.clip(a, -1.0, 1.0)
+        return residual_executed(obs[HINT_KEY], actions)
+    return np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
 
 
 def policy_targets(obs: Mapping[str, np.ndarray], labels: np.ndarray, *, discrete: bool = False

@@ -55,11 +55,17 @@ class PlannerResidual(gym.Wrapper, gym.utils.RecordConstructorArgs):
         a = np.asarray(action, dtype=np.float32)
         if a.shape != (2,) or not np.all(np.isfinite(a)):
             raise ValueError(f"residual action: expected 2 finite numbers, got {action!r}")
-        executed = np.clip(self._hint + RESIDUAL_SCALE * a, -1.0, 1.0).astype(np.float32)
-        obs, reward, terminated, truncated, info = self.env.step(executed)
+        obs, reward, terminated, truncated, info = self.env.step(residual_executed(self._hint, a))
         return self._observe(obs), reward, terminated, truncated, info
 
 
 def residual_target(actions: np.ndarray, hints: np.ndarray) -> np.ndarray:
     """The residual action (in [-1, 1]) that makes the env execute ``actions`` given ``hints``."""
     return np.clip((np.asarray(actions) - np.asarray(hints)) / RESIDUAL_SCALE, -1.0, 1.0).astype(np.float32)
+
+
+def residual_executed(hints: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """What the env executes for residual ``actions`` on the planner's ``hints``: ``clip(hint +
+    RESIDUAL_SCALE * action, -1, 1)`` (float32; any matching shapes)."""
+    return np.clip(np.asarray(hints) + RESIDUAL_SCALE * np.asarray(actions, dtype=np.float32),
+                   -1.0, 1.0).astype(np.float32)

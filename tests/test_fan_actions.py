@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from agents.common import make_env, pipeline_for
-from agents.fan_actions import FanActions, fan_actions, nearest_fan_index
+from agents.fan_actions import FanActions, fan_actions, nearest_fan_index, straight_ahead
 from agents.imitation import Dataset, PretrainConfig, executed_actions, fit, policy_targets
 from agents.planners.mpc import MpcParams, candidate_velocities
 from agents.residual import HINT_KEY
@@ -124,6 +124,7 @@ def test_collection_measures_the_learners_agreement_with_the_expert() -> None:
     from agents.imitation import collect, labelled_env_factory
 
     straight = int(np.argmax(fan_actions()[:, 0]))
+    np.testing.assert_array_equal(straight_ahead(), [1.0, 0.0])
 
     class Straight:
         def predict(self, obs, deterministic=True):  # noqa: ANN001, ANN201
