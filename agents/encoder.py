@@ -19,6 +19,8 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+from agents.residual import HINT_KEY
+
 #: observation keys read per pedestrian slot, in order; the forecast ones only when present
 SLOT_KEYS = ("pedestrians", "prediction_mean", "prediction_cov")
 
@@ -42,10 +44,10 @@ class PedestrianEncoder(BaseFeaturesExtractor):
             if n % k:
                 raise ValueError(f"PedestrianEncoder: {key!r} has {n} entries, not a multiple of K = {k}")
             sizes.append(n // k)
-        self.hint = "planner_action" in space  # agents.residual: joined with the robot features
+        self.hint = HINT_KEY in space  # agents.residual: joined with the robot features
         robot_size = int(space["robot"].shape[0])
         if self.hint:
-            robot_size += int(space["planner_action"].shape[0])
+            robot_size += int(space[HINT_KEY].shape[0])
         self.slot_net = nn.Sequential(
             nn.Linear(sum(sizes), width), nn.ReLU(), nn.Linear(width, width), nn.ReLU()
         )
@@ -58,7 +60,7 @@ class PedestrianEncoder(BaseFeaturesExtractor):
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         robot = observations["robot"]
         if self.hint:
-            robot = torch.cat([robot, observations["planner_action"]], dim=1)
+            robot = torch.cat([robot, observations[HINT_KEY]], dim=1)
         b = robot.shape[0]
         slots = torch.cat([observations[key].reshape(b, self.k, -1) for key in self.slot_keys], dim=2)
         mask = observations["pedestrian_mask"].reshape(b, self.k) > 0.5  # (B, K)

@@ -41,8 +41,7 @@ from agents.trial import RESULT, SPEC, write_json_atomic
 
 DEFAULT_PREDICTORS = ("social_implicit", "none")
 GRID_KEYS = ("scenes", "predictors", "seeds", "scene_seeds", "timesteps", "table_episodes", "table_seed",
-             "baselines",
-             "train_args")
+             "baselines", "train_args")
 # train_ppo.py options the sweep sets itself
 OWN_TRAIN_OPTIONS = ("--env", "--seed", "--predictor", "--out", "--timesteps", "--no-progress")
 PATH_TRAIN_OPTIONS = ("--hyperparams", "--forecaster-weights")  # train_ppo.py options naming files

@@ -251,8 +251,6 @@ def main(argv: list[str] | None = None) -> Path:
 
     residual = args.residual == "on" or (args.residual == "auto" and bool(hp.get("residual", False)))
     actions = str(hp.get("actions", "continuous")) if args.actions == "auto" else args.actions
-    if actions not in ACTION_MODES:
-        raise ValueError(f"hyperparameter actions: expected one of {ACTION_MODES}, got {actions!r}")
     pipeline = pipeline_for(args.predictor, residual=residual, actions=actions)
     memo = args.memo_forecasts == "on" or (
         args.memo_forecasts == "auto" and args.predictor == "social_implicit"
