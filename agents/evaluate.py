@@ -124,6 +124,9 @@ def policy_label(spec: str) -> str:
         label += f", {cfg['pipeline']['actions']} actions"
     if cfg.get("pretrain") or cfg.get("init_from"):
         label += ", BC"  # warm-started by behaviour cloning (agents/imitation.py)
+        expert = (cfg.get("pretrain") or {}).get("expert", "mpc")
+        if expert != "mpc":  # the default teacher goes unnamed (the labels of earlier rows)
+            label += f" of {expert}"
     if int(cfg["timesteps"]) != int(load_hyperparams(cfg["env_id"])["n_timesteps"]):
         label += f", {int(cfg['timesteps']) // 1000}k steps"  # not the default budget
     return label + ")"

@@ -11,13 +11,19 @@ classification). The ``imitation`` library was not used: its releases pin
 stable-baselines3 2.2 and gymnasium 0.29, this project runs SB3 2.9 and gymnasium 1.x.
 
 Experts: ``privileged`` (everyone's recorded future: an upper bound, see
-:mod:`agents.planners.privileged`) or ``mpc`` (the MPC on the env's own forecast clouds, which the
-env must therefore produce).
+:mod:`agents.planners.privileged`), ``mpc`` (the MPC on the env's own forecast clouds, which the
+env must therefore produce) or ``mpc_ground_truth`` (the MPC on the recorded futures of the
+pedestrians in the observation, what ``mpc:ground_truth`` of ``agents/evaluate.py`` drives with:
+a teacher that knows what the forecasts try to predict, and no more) or ``mpc_constant_velocity``
+(the MPC on constant-velocity clouds of the observed pedestrians, ``predictor.noise_std``, as
+``mpc:constant_velocity``; its samples come from a generator of its own, seeded at each seeded
+reset, so the env's streams are untouched).
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -31,7 +37,7 @@ from agents.common import make_env
 from agents.fan_actions import fan_actions, nearest_fan_index, straight_ahead
 from agents.residual import HINT_KEY, residual_executed, residual_target
 
-EXPERTS = ("privileged", "mpc")
+EXPERTS = ("privileged", "mpc", "mpc_ground_truth", "mpc_constant_velocity")
 #: a learner action counts as agreeing with the expert's when the executed velocities differ by at
 #: most this much (a fraction of max_speed) (``pretrain.csv``'s ``agreement`` columns)
 AGREEMENT_TOLERANCE = 0.3
@@ -40,7 +46,10 @@ AGREEMENT_TOLERANCE = 0.3
 class ExpertLabel(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Adds ``info["expert_action"]`` (2,) in [-1, 1]: the expert's action for the observation
     just returned. Wrap the raw env (before any observation pipeline): the ``mpc`` expert reads
-    the raw ``predictions``."""
+    the raw ``predictions``; ``mpc_ground_truth`` replaces them by the env's
+    :meth:`~crowdenv.envs.crowd_nav.CrowdNavEnv.ground_truth_forecast` first, and
+    ``mpc_constant_velocity`` by :meth:`~crowdenv.envs.crowd_nav.CrowdNavEnv.observed_forecast`
+    of a constant-velocity forecaster."""
 
     def __init__(self, env: gym.Env, expert: str) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, expert=expert)
@@ -49,20 +58,39 @@ class ExpertLabel(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
         if expert not in EXPERTS:
             raise ValueError(f"expert: expected one of {EXPERTS}, got {expert!r}")
+        self.expert = expert
         if expert == "mpc":
             if env.unwrapped.cfg.predictor.type == "none":
                 raise ValueError("expert 'mpc' needs forecast clouds: the env's predictor is 'none'")
             self._policy: Any = MpcPolicy(env.unwrapped.cfg)
+        elif expert == "mpc_ground_truth":  # any env predictor: the truth replaces its clouds
+            cfg = env.unwrapped.cfg  # one sample carries the truth, as in mpc:ground_truth
+            self._truth_cfg = dataclasses.replace(
+                cfg, predictor=dataclasses.replace(cfg.predictor, num_samples=1))
+            self._policy = MpcPolicy(self._truth_cfg)
+        elif expert == "mpc_constant_velocity":  # any env predictor: its own CV clouds
+            from predictor.constant_velocity import ConstantVelocityPredictor
+
+            p = env.unwrapped.cfg.predictor
+            self._cv = ConstantVelocityPredictor(noise_std=p.noise_std, horizon=p.horizon)
+            self._cv_rng = np.random.default_rng(0)
+            self._policy = MpcPolicy(env.unwrapped.cfg)
         else:
             self._policy = PrivilegedPolicy(env)
 
     def _label(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, Any]:
         info = dict(info)
+        if self.expert == "mpc_ground_truth":
+            obs = {**obs, **self.env.unwrapped.ground_truth_forecast(self._truth_cfg)}
+        elif self.expert == "mpc_constant_velocity":
+            obs = {**obs, **self.env.unwrapped.observed_forecast(self._cv, self._cv_rng)}
         info["expert_action"] = self._policy.predict(obs)[0]
         return info
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
+        if self.expert == "mpc_constant_velocity" and kwargs.get("seed") is not None:
+            self._cv_rng = np.random.default_rng([int(kwargs["seed"]), 0xC7])  # same seed, same labels
         return obs, self._label(obs, info)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:

@@ -22,7 +22,9 @@ default:
     share_features_extractor: false         # the critic warm-up trains the critic alone
   pretrain:               # warm start (agents/imitation.py); method none: PPO from scratch
     method: bc
-    expert: mpc           # mpc (on the env's forecast clouds) or privileged (true futures)
+    expert: mpc           # mpc (on the env's forecast clouds), mpc_constant_velocity (on CV clouds),
+                          # mpc_ground_truth (on the observed people's true futures) or
+                          # privileged (everyone's true futures)
     rounds: 4             # DAgger rounds; round i follows the expert with probability beta ** i
     steps_per_round: 20000
     beta: 0.5

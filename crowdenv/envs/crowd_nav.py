@@ -16,7 +16,7 @@ from crowdenv.envs.attribution import classify, episode_flags, track_age
 from crowdenv.envs.config import ScenarioConfig, load_scenario
 from crowdenv.envs.episode import EpisodeStats
 from crowdenv.envs.forecast_metrics import OnlineForecastMetrics
-from crowdenv.envs.forecasts import GroundTruthForecaster, make_forecaster
+from crowdenv.envs.forecasts import Forecaster, GroundTruthForecaster, make_forecaster
 from crowdenv.envs.observation import (
     build_space,
     forecast_entries,
@@ -415,12 +415,56 @@ class CrowdNavEnv(gym.Env):
         else:
             self._forecast = np.zeros((0, p.horizon, p.num_samples, 2), dtype=np.float32)
 
+    def _observed_columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """The observation's pedestrians, nearest first: (indices into the present ones, their
+        replay columns)."""
+        o = self.cfg.observation
+        chosen = nearest_within(self._now_d2, o.max_pedestrians, o.sensing_range)
+        return chosen, self._now_cols[chosen]
+
+    def ground_truth_forecast(self, cfg: ScenarioConfig | None = None) -> dict[str, np.ndarray]:
+        """The observation's forecast entries (``predictions``, with ``predictor.summary`` also
+        their mean and covariance) filled with the recorded futures of the pedestrians the current
+        observation holds, exactly as ``predictor.type: ground_truth`` fills them, whatever this
+        env's own predictor. Shaped by ``cfg`` (default this env's; e.g. one with
+        ``predictor.num_samples = 1``). An oracle for experts (``agents.imitation``); never
+        observed."""
+        if self.world is None:
+            raise RuntimeError("ground_truth_forecast: call reset() first")
+        cfg = self.cfg if cfg is None else cfg
+        p = cfg.predictor
+        _, cols = self._observed_columns()
+        if len(cols):
+            truth = GroundTruthForecaster(p.horizon).from_replay(
+                self.world.track, cols, self._now_step, p.num_samples)
+        else:
+            truth = np.zeros((0, p.horizon, p.num_samples, 2), dtype=np.float32)
+        return forecast_entries(cfg, truth, self._origin, rotation(self._heading()))
+
+    def observed_forecast(
+        self, forecaster: Forecaster, rng: np.random.Generator, cfg: ScenarioConfig | None = None
+    ) -> dict[str, np.ndarray]:
+        """The observation's forecast entries as ``forecaster`` fills them for the pedestrians the
+        current observation holds, from the histories the env's own forecaster gets (padded the
+        same way), whatever this env's own predictor; shaped by ``cfg`` (default this env's).
+        For experts that plan on other clouds than the policy sees (``agents.imitation``)."""
+        if self.world is None:
+            raise RuntimeError("observed_forecast: call reset() first")
+        cfg = self.cfg if cfg is None else cfg
+        p = cfg.predictor
+        _, cols = self._observed_columns()
+        if len(cols):
+            hist, valid = self.world.track.history(cols, self._now_step, 8, pad="extrapolate")
+            samples = forecaster.predict(hist, p.num_samples, rng, observed=valid.sum(axis=1))
+        else:
+            samples = np.zeros((0, p.horizon, p.num_samples, 2), dtype=np.float32)
+        return forecast_entries(cfg, samples, self._origin, rotation(self._heading()))
+
     def _observe(self) -> dict[str, np.ndarray]:
         cfg, o = self.cfg, self.cfg.observation
         origin = self._origin
         rot = rotation(self._heading())
-        chosen = nearest_within(self._now_d2, o.max_pedestrians, o.sensing_range)
-        cols = self._now_cols[chosen]
+        chosen, cols = self._observed_columns()
         hist, hist_valid = self.world.track.history(cols, self._now_step, o.history_steps)
         obs = {"robot": robot_entry(cfg, self.world.robot_velocity, self.goal - origin, rot)}
         offsets = self._now_pos[chosen] - origin
