@@ -17,12 +17,19 @@ from agents.planners import MpcPolicy
 def test_truth_expert_drives_exactly_like_mpc_ground_truth(own_predictor: str) -> None:
     """Whatever the env's own forecaster, following the expert's labels reproduces the episodes
     of ``mpc:ground_truth`` (agents/evaluate.py) action for action."""
-    oracle_env = gym.make("CrowdNav-ETH-v0", config={"predictor": mpc_predictor("mpc:ground_truth")})
-    oracle = MpcPolicy(oracle_env.unwrapped.cfg)
     labelled = ExpertLabel(gym.make("CrowdNav-ETH-v0", config={"predictor": {"type": own_predictor}}),
                            "mpc_ground_truth")
+    assert _labels_drive_like(labelled, "mpc:ground_truth", seeds=(0, 1)) > 20
+
+
+def _labels_drive_like(labelled: ExpertLabel, spec: str, seeds: tuple[int, ...]) -> int:
+    """Follow ``labelled``'s expert labels and check, step by step, that they are the actions of
+    the planner ``spec`` (an ``mpc:<forecaster>`` of agents/evaluate.py) on the same episodes;
+    returns the number of steps checked."""
+    oracle_env = gym.make("CrowdNav-ETH-v0", config={"predictor": mpc_predictor(spec)})
+    oracle = MpcPolicy(oracle_env.unwrapped.cfg)
     steps = 0
-    for seed in (0, 1):
+    for seed in seeds:
         ref_obs, _ = oracle_env.reset(seed=seed)
         _, info = labelled.reset(seed=seed)
         done = False
@@ -34,9 +41,9 @@ def test_truth_expert_drives_exactly_like_mpc_ground_truth(own_predictor: str) -
             assert (term, trunc) == (term2, trunc2)
             done = term or trunc
             steps += 1
-    assert steps > 20
     oracle_env.close()
     labelled.close()
+    return steps
 
 
 def test_truth_forecast_holds_the_observed_futures() -> None:
@@ -62,23 +69,9 @@ def test_truth_forecast_needs_a_reset() -> None:
 def test_cv_expert_without_noise_drives_exactly_like_mpc_constant_velocity(own_predictor: str) -> None:
     """With ``noise_std = 0`` (deterministic clouds) the expert's labels are the actions of
     ``mpc:constant_velocity:0`` on the same episodes, whatever the env's own forecaster."""
-    oracle_env = gym.make("CrowdNav-ETH-v0",
-                          config={"predictor": mpc_predictor("mpc:constant_velocity:0")})
-    oracle = MpcPolicy(oracle_env.unwrapped.cfg)
     labelled = ExpertLabel(gym.make("CrowdNav-ETH-v0", config={
         "predictor": {"type": own_predictor, "noise_std": 0.0}}), "mpc_constant_velocity")
-    for seed in (0, 4):
-        ref_obs, _ = oracle_env.reset(seed=seed)
-        _, info = labelled.reset(seed=seed)
-        done = False
-        while not done:
-            ref_action = oracle.act(ref_obs)
-            np.testing.assert_array_equal(info["expert_action"], ref_action)
-            ref_obs, _, term, trunc, _ = oracle_env.step(ref_action)
-            _, _, _, _, info = labelled.step(info["expert_action"])
-            done = term or trunc
-    oracle_env.close()
-    labelled.close()
+    assert _labels_drive_like(labelled, "mpc:constant_velocity:0", seeds=(0, 4)) > 20
 
 
 def test_cv_expert_labels_repeat_with_the_seed_and_leave_the_env_alone() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from functools import cache
 from typing import Any
 
@@ -13,7 +14,7 @@ from gymnasium import spaces
 from crowdenv.data.catalog import load_recording
 from crowdenv.data.trajectories import ANNOTATION_DT
 from crowdenv.envs.attribution import classify, episode_flags, track_age
-from crowdenv.envs.config import ScenarioConfig, load_scenario
+from crowdenv.envs.config import PredictorConfig, ScenarioConfig, load_scenario
 from crowdenv.envs.episode import EpisodeStats
 from crowdenv.envs.forecast_metrics import OnlineForecastMetrics
 from crowdenv.envs.forecasts import Forecaster, GroundTruthForecaster, make_forecaster
@@ -429,17 +430,10 @@ class CrowdNavEnv(gym.Env):
         env's own predictor. Shaped by ``cfg`` (default this env's; e.g. one with
         ``predictor.num_samples = 1``). An oracle for experts (``agents.imitation``); never
         observed."""
-        if self.world is None:
-            raise RuntimeError("ground_truth_forecast: call reset() first")
-        cfg = self.cfg if cfg is None else cfg
-        p = cfg.predictor
-        _, cols = self._observed_columns()
-        if len(cols):
-            truth = GroundTruthForecaster(p.horizon).from_replay(
-                self.world.track, cols, self._now_step, p.num_samples)
-        else:
-            truth = np.zeros((0, p.horizon, p.num_samples, 2), dtype=np.float32)
-        return forecast_entries(cfg, truth, self._origin, rotation(self._heading()))
+        return self._entries_for_observed(
+            "ground_truth_forecast", cfg,
+            lambda cols, p: GroundTruthForecaster(p.horizon).from_replay(
+                self.world.track, cols, self._now_step, p.num_samples))
 
     def observed_forecast(
         self, forecaster: Forecaster, rng: np.random.Generator, cfg: ScenarioConfig | None = None
@@ -448,17 +442,29 @@ class CrowdNavEnv(gym.Env):
         current observation holds, from the histories the env's own forecaster gets (padded the
         same way), whatever this env's own predictor; shaped by ``cfg`` (default this env's).
         For experts that plan on other clouds than the policy sees (``agents.imitation``)."""
+
+        def samples(cols: np.ndarray, p: PredictorConfig) -> np.ndarray:
+            hist, valid = self.world.track.history(cols, self._now_step, 8, pad="extrapolate")
+            return forecaster.predict(hist, p.num_samples, rng, observed=valid.sum(axis=1))
+
+        return self._entries_for_observed("observed_forecast", cfg, samples)
+
+    def _entries_for_observed(
+        self, caller: str, cfg: ScenarioConfig | None,
+        samples: Callable[[np.ndarray, PredictorConfig], np.ndarray],
+    ) -> dict[str, np.ndarray]:
+        """Forecast entries shaped by ``cfg`` (default this env's) from ``samples(columns,
+        predictor config)`` (n, T, S, 2) [m] of the observation's n >= 1 pedestrians."""
         if self.world is None:
-            raise RuntimeError("observed_forecast: call reset() first")
+            raise RuntimeError(f"{caller}: call reset() first")
         cfg = self.cfg if cfg is None else cfg
         p = cfg.predictor
         _, cols = self._observed_columns()
         if len(cols):
-            hist, valid = self.world.track.history(cols, self._now_step, 8, pad="extrapolate")
-            samples = forecaster.predict(hist, p.num_samples, rng, observed=valid.sum(axis=1))
+            out = samples(cols, p)
         else:
-            samples = np.zeros((0, p.horizon, p.num_samples, 2), dtype=np.float32)
-        return forecast_entries(cfg, samples, self._origin, rotation(self._heading()))
+            out = np.zeros((0, p.horizon, p.num_samples, 2), dtype=np.float32)
+        return forecast_entries(cfg, out, self._origin, rotation(self._heading()))
 
     def _observe(self) -> dict[str, np.ndarray]:
         cfg, o = self.cfg, self.cfg.observation
