@@ -58,39 +58,41 @@ class ExpertLabel(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
         if expert not in EXPERTS:
             raise ValueError(f"expert: expected one of {EXPERTS}, got {expert!r}")
-        self.expert = expert
+        unwrapped = env.unwrapped
+        #: the expert's own clouds, replacing the observation's (None: it plans on those)
+        self._clouds: Callable[[], dict[str, np.ndarray]] | None = None
+        self._rng = np.random.default_rng(0)  # the expert's own draws; reseeded by seeded resets
         if expert == "mpc":
-            if env.unwrapped.cfg.predictor.type == "none":
+            if unwrapped.cfg.predictor.type == "none":
                 raise ValueError("expert 'mpc' needs forecast clouds: the env's predictor is 'none'")
-            self._policy: Any = MpcPolicy(env.unwrapped.cfg)
+            self._policy: Any = MpcPolicy(unwrapped.cfg)
         elif expert == "mpc_ground_truth":  # any env predictor: the truth replaces its clouds
-            cfg = env.unwrapped.cfg  # one sample carries the truth, as in mpc:ground_truth
-            self._truth_cfg = dataclasses.replace(
+            cfg = unwrapped.cfg  # one sample carries the truth, as in mpc:ground_truth
+            truth_cfg = dataclasses.replace(
                 cfg, predictor=dataclasses.replace(cfg.predictor, num_samples=1))
-            self._policy = MpcPolicy(self._truth_cfg)
+            self._policy = MpcPolicy(truth_cfg)
+            self._clouds = lambda: unwrapped.ground_truth_forecast(truth_cfg)
         elif expert == "mpc_constant_velocity":  # any env predictor: its own CV clouds
             from predictor.constant_velocity import ConstantVelocityPredictor
 
-            p = env.unwrapped.cfg.predictor
-            self._cv = ConstantVelocityPredictor(noise_std=p.noise_std, horizon=p.horizon)
-            self._cv_rng = np.random.default_rng(0)
-            self._policy = MpcPolicy(env.unwrapped.cfg)
+            p = unwrapped.cfg.predictor
+            cv = ConstantVelocityPredictor(noise_std=p.noise_std, horizon=p.horizon)
+            self._policy = MpcPolicy(unwrapped.cfg)
+            self._clouds = lambda: unwrapped.observed_forecast(cv, self._rng)
         else:
             self._policy = PrivilegedPolicy(env)
 
     def _label(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, Any]:
         info = dict(info)
-        if self.expert == "mpc_ground_truth":
-            obs = {**obs, **self.env.unwrapped.ground_truth_forecast(self._truth_cfg)}
-        elif self.expert == "mpc_constant_velocity":
-            obs = {**obs, **self.env.unwrapped.observed_forecast(self._cv, self._cv_rng)}
+        if self._clouds is not None:
+            obs = {**obs, **self._clouds()}
         info["expert_action"] = self._policy.predict(obs)[0]
         return info
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
-        if self.expert == "mpc_constant_velocity" and kwargs.get("seed") is not None:
-            self._cv_rng = np.random.default_rng([int(kwargs["seed"]), 0xC7])  # same seed, same labels
+        if kwargs.get("seed") is not None:
+            self._rng = np.random.default_rng([int(kwargs["seed"]), 0xC7])  # same seed, same labels
         return obs, self._label(obs, info)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:

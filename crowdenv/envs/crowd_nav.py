@@ -32,6 +32,7 @@ from crowdenv.envs.social_metrics import SocialStats
 from crowdenv.sim.avoidance import AvoidanceParams
 from crowdenv.sim.replay import PedestrianReplay
 from crowdenv.sim.world import CrowdWorld
+from predictor.history import OBS_LEN
 
 RESET_OPTIONS = ("window", "recording", "start_time", "start", "goal")
 
@@ -397,24 +398,26 @@ class CrowdNavEnv(gym.Env):
         replay = self.world.track  # where everyone actually was
         columns = np.flatnonzero(replay.present[k])
         self._scene_cols = columns
-        # the forecaster sees tracks shorter than 8 frames continued backwards at their first
-        # observed velocity (padding with the first position reads as "stood still, then
-        # walked" and doubled Social-Implicit's ADE on such agents); the observation's own
-        # history keeps the first-position padding and its mask
-        self._scene_hist, self._scene_valid = replay.history(
-            columns, k, max(self.cfg.observation.history_steps, 8), pad="extrapolate"
-        )
         self._scene_step = k
         p = self.cfg.predictor
         if len(columns) and isinstance(self.forecaster, GroundTruthForecaster):
             self._forecast = self.forecaster.from_replay(replay, columns, k, p.num_samples)
         elif len(columns):
+            hist, observed = self._forecaster_inputs(columns, k)
             self._forecast = self.forecaster.predict(
-                self._scene_hist[:, -8:], p.num_samples, self._forecast_rng,
-                observed=self._scene_valid.sum(axis=1),
-            )
+                hist, p.num_samples, self._forecast_rng, observed=observed)
         else:
             self._forecast = np.zeros((0, p.horizon, p.num_samples, 2), dtype=np.float32)
+
+    def _forecaster_inputs(self, columns: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """What a forecaster gets for replay ``columns`` at annotation step ``k``: histories (n,
+        OBS_LEN, 2) [m] and the frames actually observed (n,). Tracks shorter than OBS_LEN frames
+        are continued backwards at their first observed velocity (padding with the first position
+        reads as "stood still, then walked" and doubled Social-Implicit's ADE on such agents); the
+        observation's own history keeps the first-position padding and its mask."""
+        assert self.world is not None
+        hist, valid = self.world.track.history(columns, k, OBS_LEN, pad="extrapolate")
+        return hist, valid.sum(axis=1)
 
     def _observed_columns(self) -> tuple[np.ndarray, np.ndarray]:
         """The observation's pedestrians, nearest first: (indices into the present ones, their
@@ -444,8 +447,8 @@ class CrowdNavEnv(gym.Env):
         For experts that plan on other clouds than the policy sees (``agents.imitation``)."""
 
         def samples(cols: np.ndarray, p: PredictorConfig) -> np.ndarray:
-            hist, valid = self.world.track.history(cols, self._now_step, 8, pad="extrapolate")
-            return forecaster.predict(hist, p.num_samples, rng, observed=valid.sum(axis=1))
+            hist, observed = self._forecaster_inputs(cols, self._now_step)
+            return forecaster.predict(hist, p.num_samples, rng, observed=observed)
 
         return self._entries_for_observed("observed_forecast", cfg, samples)
 
