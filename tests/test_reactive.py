@@ -184,7 +184,8 @@ def test_stand_still_robot_is_avoided_and_forecasts_use_simulated_positions() ->
     # the history the forecaster saw is the simulated track, not the recording
     u = env.unwrapped
     k = u._scene_step
-    np.testing.assert_array_equal(u._scene_hist[:, -1], u.world.track.positions[k, u._scene_cols])
+    seen, _ = u._forecaster_inputs(u._scene_cols, k)
+    np.testing.assert_array_equal(seen[:, -1], u.world.track.positions[k, u._scene_cols])
 
 
 @pytest.mark.usefixtures("real_data")
