@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from crowdenv.data import official_checkpoint_path
-from predictor.model import SocialImplicit, ZoneMode, noise_sigmas_for
+from predictor.model import DT, SocialImplicit, ZoneMode, noise_sigmas_for
 from predictor.sampler import SceneSampler
 
 
@@ -29,11 +29,20 @@ class Forecaster:
     histories padded by :mod:`predictor.history`); default all 1 (the model as trained, and the
     only behaviour of the official checkpoints). Calibrated on online validation
     (:func:`predictor.train.calibrate_observed_noise`).
+
+    ``observed_drift`` (8, 2): each sample of an agent observed for ``n`` frames gets its own
+    velocity offset drawn from N(0, std^2 I), std = ``observed_drift[n - 1, 0]`` [m/s] +
+    ``observed_drift[n - 1, 1]`` x the agent's last observed speed [m/s], added to the model's
+    positions as offset x lead time (the form of constant velocity's noise). The model's own
+    noise is one 2-vector per sample shared by the whole scene; this term is per agent.
+    Default ``None``: no drift term and no draw, so the random streams stay those of the model
+    alone (zeros draw and add nothing). Full histories (``observed=None``) read bin 8.
+    Calibrated on online validation (:func:`predictor.train.calibrate_observed_drift`).
     """
 
     def __init__(
         self, model: SocialImplicit, *, name: str = "social-implicit",
-        observed_noise: object = None,
+        observed_noise: object = None, observed_drift: object = None,
     ) -> None:
         self.model = model.float().eval()
         self.name = name
@@ -42,6 +51,8 @@ class Forecaster:
         if on.shape != (model.t_obs,) or not np.all(np.isfinite(on)) or np.any(on < 0):
             raise ValueError(f"observed_noise must be {model.t_obs} factors >= 0, got {on}")
         self.observed_noise = on
+        self.observed_drift = (None if observed_drift is None
+                               else observed_drift_array(observed_drift, model.t_obs))
         self.refresh()
 
     def refresh(self) -> None:
@@ -71,34 +82,63 @@ class Forecaster:
         if isinstance(num_samples, bool) or int(num_samples) != num_samples or num_samples < 1:
             raise ValueError(f"num_samples must be a positive integer, got {num_samples!r}")
         s = int(num_samples)
+        rng = as_generator(rng)
         eps = standard_normal_noise(rng, s)
+        drift = None if self.observed_drift is None else standard_normal_noise(rng, s, h.shape[0])
         if h.shape[0] == 0:
             return np.zeros((0, self.model.t_pred, s, 2), dtype=np.float32)
         rel = np.zeros(h.shape, dtype=np.float32)
         np.subtract(h[:, 1:], h[:, :-1], out=rel[:, 1:], casting="same_kind")
         factor = None
+        bins = np.full(h.shape[0], t_obs - 1)  # 0-based observed-frame bin of each agent
         if observed is not None:
             obs = np.asarray(observed)
             if obs.shape != (h.shape[0],) or (len(obs) and obs.min() < 1):
                 raise ValueError(f"observed must be (N,) counts >= 1, got {obs.shape} {obs}")
-            factor = self.observed_noise[np.minimum(obs, t_obs).astype(np.int64) - 1]
-        return self._sampler.sample(rel, eps, h[:, -1], factor)
+            bins = np.minimum(obs, t_obs).astype(np.int64) - 1
+            factor = self.observed_noise[bins]
+        out = self._sampler.sample(rel, eps, h[:, -1], factor)
+        if drift is not None and self.observed_drift is not None:
+            lead = (np.arange(1, self.model.t_pred + 1) * DT).astype(np.float32)  # [s]
+            speed = np.sqrt((rel[:, -1] ** 2).sum(-1)) / np.float32(DT)  # (N,) [m/s]
+            base, per_speed = self.observed_drift[bins].T
+            std = (base + per_speed * speed).astype(np.float32)  # (N,) [m/s]
+            out += (drift * std[:, None, None])[:, None] * lead[None, :, None, None]
+        return out
 
     __call__ = predict
 
 
-def standard_normal_noise(rng: object, num_samples: int) -> np.ndarray:
-    """(S, 2) float32 standard-normal noise, one 2-vector per sample, from ``rng``: a numpy
-    Generator, a torch Generator, an int seed, or ``None`` (fresh entropy)."""
-    if isinstance(rng, np.random.Generator):
-        return rng.standard_normal((num_samples, 2), dtype=np.float32)
-    if isinstance(rng, torch.Generator):
-        return torch.randn(num_samples, 2, generator=rng, dtype=torch.float32).numpy()
+def as_generator(rng: object) -> np.random.Generator | torch.Generator:
+    """``rng`` as a generator: numpy and torch Generators unchanged, an int seed or ``None``
+    (fresh entropy) as ``numpy.random.default_rng(rng)``."""
+    if isinstance(rng, (np.random.Generator, torch.Generator)):
+        return rng
     if rng is None or (isinstance(rng, (int, np.integer)) and not isinstance(rng, bool)):
-        return np.random.default_rng(rng).standard_normal((num_samples, 2), dtype=np.float32)
+        return np.random.default_rng(rng)
     raise ValueError(
         f"rng must be a numpy.random.Generator, torch.Generator, int seed or None, got {type(rng)}"
     )
+
+
+def standard_normal_noise(rng: object, num_samples: int, num_agents: int | None = None) -> np.ndarray:
+    """float32 standard-normal noise from ``rng`` (see :func:`as_generator`): (S, 2), one
+    2-vector per sample, or (N, S, 2) with ``num_agents``."""
+    shape = (num_samples, 2) if num_agents is None else (num_agents, num_samples, 2)
+    g = as_generator(rng)
+    if isinstance(g, torch.Generator):
+        return torch.randn(*shape, generator=g, dtype=torch.float32).numpy()
+    return g.standard_normal(shape, dtype=np.float32)
+
+
+def observed_drift_array(drift: object, t_obs: int) -> np.ndarray:
+    """``drift`` as (t_obs, 2) float64 velocity-noise scales per observed-frame bin (base
+    [m/s], per unit of speed [1]); ``ValueError`` unless finite and >= 0."""
+    d = np.asarray(drift, dtype=np.float64)
+    if d.shape != (t_obs, 2) or not np.all(np.isfinite(d)) or np.any(d < 0):
+        raise ValueError(
+            f"observed_drift must be ({t_obs}, 2) scales >= 0 (base [m/s], per speed), got {d}")
+    return d
 
 
 def predict_samples(
@@ -137,4 +177,5 @@ def load_pretrained(split: str, *, path: object = None) -> Forecaster:
     model = SocialImplicit(tuple(cfg["noise_sigmas"]), zones=cfg["zones"])
     model.load_state_dict(ck["state_dict"])
     meta = json.loads(ck.get("meta", "{}"))
-    return Forecaster(model, name=f"ours-{split}", observed_noise=meta.get("observed_noise"))
+    return Forecaster(model, name=f"ours-{split}", observed_noise=meta.get("observed_noise"),
+                      observed_drift=meta.get("observed_drift"))

@@ -383,6 +383,73 @@ def calibrate_observed_noise(
     return {"observed_noise": chosen + [1.0], "rows": rows}
 
 
+DRIFT_BASES = (0.0, 0.05, 0.1, 0.2, 0.3)  # [m/s] tried by calibrate_observed_drift
+DRIFT_PER_SPEED = (0.0, 0.05, 0.1, 0.2)  # [1] (x the agent's last observed speed)
+
+
+def calibrate_observed_drift(
+    forecaster: object, points: object, *,
+    bases: tuple[float, ...] = DRIFT_BASES, per_speed: tuple[float, ...] = DRIFT_PER_SPEED,
+    target_scenes: int = 300, seed: int = 0,
+) -> dict:
+    """Per observed-frame bin 1..7, the per-agent velocity drift (base [m/s], per unit of
+    speed; :class:`predictor.inference.Forecaster` ``observed_drift``; bin 8, the full
+    histories of Table 1, stays 0) that minimises that bin's (AMD + AMV)/2 + (ADE + FDE)/2 on
+    the online-protocol val points, on top of the forecaster's calibrated input noise.
+
+    A bin's samples depend only on its own agents' drift, so each (base, per-speed) pair of the
+    grid is tried for bins 1..7 at once (one evaluation per pair, the same random draws for
+    every pair). Sets the forecaster's ``observed_drift``; returns the chosen (8, 2) scales and
+    the table."""
+    from predictor.online import evaluate_online
+
+    pts = points.every_nth_scene(max(1, points.num_scenes // target_scenes))  # type: ignore[attr-defined]
+    fc = forecaster
+    t_obs = fc.obs_len  # type: ignore[attr-defined]
+    rows = []
+    for base in bases:
+        for k in per_speed:
+            fc.observed_drift = np.array([[base, k]] * (t_obs - 1) + [[0.0, 0.0]])  # type: ignore[attr-defined]
+            r = evaluate_online(pts, fc.predict, seed=seed)  # type: ignore[attr-defined]
+            row: dict = {"base": base, "per_speed": k}
+            for b in range(1, t_obs):
+                x = r[str(b)]
+                row[str(b)] = 0.5 * (x["amd"] + x["amv"]) + 0.5 * (x["ade"] + x["fde"])
+            row["all"] = {m: r["all"][m] for m in ("ade", "fde", "amd", "amv")}
+            rows.append(row)
+            print(f"observed drift {base:g} m/s + {k:g} x speed: " + " ".join(
+                f"{b}:{row[str(b)]:.3f}" for b in range(1, t_obs)), flush=True)
+    chosen = []
+    for b in range(1, t_obs):
+        ok = [r for r in rows if np.isfinite(r[str(b)])]
+        best = min(ok, key=lambda r: r[str(b)]) if ok else {"base": 0.0, "per_speed": 0.0}
+        chosen.append([float(best["base"]), float(best["per_speed"])])
+    chosen.append([0.0, 0.0])
+    fc.observed_drift = np.array(chosen)  # type: ignore[attr-defined]
+    return {"observed_drift": chosen, "rows": rows}
+
+
+def calibrate_drift_file(path: Path, split: str) -> dict:
+    """Choose ``observed_drift`` for the weights file ``path`` (trained with ``split`` held
+    out) on ``split``'s online val points and store it in the file's meta (rewritten
+    atomically; the model's weights are unchanged)."""
+    from predictor.inference import load_pretrained
+    from predictor.online import load_points
+
+    fc = load_pretrained(split, path=path)
+    cal = calibrate_observed_drift(fc, load_points(split, "val"))
+    ck = torch.load(path, map_location="cpu", weights_only=True)
+    meta = json.loads(ck.get("meta", "{}"))
+    meta["observed_drift"] = cal["observed_drift"]
+    meta["observed_drift_calibration"] = cal["rows"]
+    ck["meta"] = json.dumps(meta)
+    tmp = path.with_suffix(".tmp")
+    torch.save(ck, tmp)
+    os.replace(tmp, path)
+    print(f"observed drift (bins 1..8; base [m/s], per speed): {cal['observed_drift']} -> {path}")
+    return cal
+
+
 def calibrate_run(
     run_dir: Path, *, ship: bool = False, factors: tuple[float, ...] = CALIBRATION_FACTORS,
     on: str | None = None, observed_noise: bool = False,
@@ -466,6 +533,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--observed-noise", action="store_true",
                    help="after the calibration, choose per-observed-frame noise factors (bins "
                         "1..7) on the online val points (stored in the weights' meta)")
+    p.add_argument("--calibrate-drift", type=Path, default=None, metavar="WEIGHTS",
+                   help="only choose the per-observed-frame velocity drift (bins 1..7) of this "
+                        "weights file on the split's online val points, stored in its meta")
     p.add_argument("--init", default=d.init,
                    help="start from this weights file (e.g. a run's calibrated.pt) (fine-tuning)")
     p.add_argument("--seed", type=int, default=d.seed)
@@ -482,6 +552,9 @@ def main(argv: list[str] | None = None) -> None:
                    help="only calibrate the existing run folder's best.pt")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
+    if a.calibrate_drift is not None:
+        calibrate_drift_file(a.calibrate_drift, a.split)
+        return
     cfg = TrainConfig(
         split=a.split, epochs=a.epochs, lr=a.lr, optimizer=a.optimizer, lr_drop_epoch=a.lr_drop_epoch,
         batch_size=a.batch_size, samples=a.samples, zones=a.zones, select=a.select,

@@ -1,0 +1,131 @@
+"""The per-agent velocity drift of :class:`predictor.inference.Forecaster` (``observed_drift``):
+a pure velocity offset per (agent, sample), its scale set by the agent's observed-frame bin
+(base [m/s] + a factor x the last observed speed), that leaves the model's own samples and
+random streams alone when absent; and its calibration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from predictor.inference import Forecaster, load_pretrained
+from predictor.model import DT, SocialImplicit, noise_sigmas_for
+
+
+def _model() -> SocialImplicit:
+    torch.manual_seed(0)
+    return SocialImplicit(noise_sigmas_for("eth"), zones="reference").float().eval()
+
+
+def _histories(n: int = 4) -> np.ndarray:
+    rng = np.random.default_rng(5)
+    return np.cumsum(rng.normal(scale=0.3, size=(n, 8, 2)), axis=1)
+
+
+def _drift(base: list[float], per_speed: list[float] | None = None) -> np.ndarray:
+    return np.stack([base, per_speed or [0.0] * len(base)], axis=1)
+
+
+def test_drift_is_a_velocity_offset_per_agent_and_sample() -> None:
+    """With the same seed the model's noise is the same, so the difference of the samples with
+    and without drift is offset x lead time: constant in time once divided by the lead, with
+    the bin's base + per-speed x speed as its standard deviation, zero where both are 0."""
+    m = _model()
+    hist = _histories()
+    observed = np.array([1, 3, 8, 2])
+    speed = np.linalg.norm(hist[:, -1] - hist[:, -2], axis=-1) / DT  # [m/s]
+    drift = _drift([0.5, 0.2, 0.3, 0, 0, 0, 0, 0], [0, 0.1, 0.2, 0, 0, 0, 0, 0])  # bin 8: none
+    base = Forecaster(m).predict(hist, 4000, 7, observed=observed)
+    got = Forecaster(m, observed_drift=drift).predict(hist, 4000, 7, observed=observed)
+    lead = (np.arange(1, 13) * DT)[None, :, None, None]  # [s]
+    vel = (got - base) / lead  # (N, 12, S, 2) [m/s]
+    np.testing.assert_allclose(vel, np.broadcast_to(vel[:, :1], vel.shape), atol=1e-4)
+    want = [0.5, 0.3 + 0.2 * speed[1], 0.0, 0.2 + 0.1 * speed[3]]
+    np.testing.assert_allclose(vel[:, 0].std(axis=(1, 2)), want, rtol=0.03)
+    assert np.abs(vel[2]).max() == 0.0
+    # no observed counts: every agent reads bin 8
+    full = Forecaster(m, observed_drift=_drift([0.0] * 7 + [0.25])).predict(hist, 4000, 7)
+    v8 = (full - Forecaster(m).predict(hist, 4000, 7)) / lead
+    np.testing.assert_allclose(v8[:, 0].std(axis=(1, 2)), 0.25, rtol=0.03)
+
+
+def test_no_drift_leaves_samples_and_streams_alone() -> None:
+    """``observed_drift=None`` draws nothing (a generator passed on is where it was); zero
+    scales draw but add nothing to one call's samples."""
+    m = _model()
+    hist = _histories()
+    g1, g2 = np.random.default_rng(3), np.random.default_rng(3)
+    a = Forecaster(m).predict(hist, 20, g1)
+    b = Forecaster(m, observed_drift=np.zeros((8, 2))).predict(hist, 20, g2)
+    np.testing.assert_array_equal(a, b)
+    assert g1.bit_generator.state != g2.bit_generator.state  # the zero drift still drew
+    g3 = np.random.default_rng(3)
+    Forecaster(m).predict(hist, 20, g3)
+    assert g1.bit_generator.state == g3.bit_generator.state
+
+
+def test_drift_with_a_torch_generator_and_no_agents() -> None:
+    m = _model()
+    fc = Forecaster(m, observed_drift=_drift([0.1] * 8, [0.1] * 8))
+    a = fc.predict(_histories(), 6, torch.Generator().manual_seed(1))
+    b = fc.predict(_histories(), 6, torch.Generator().manual_seed(1))
+    np.testing.assert_array_equal(a, b)
+    assert fc.predict(np.zeros((0, 8, 2)), 6, 1).shape == (0, 12, 6, 2)
+
+
+@pytest.mark.parametrize("bad", [
+    [0.1] * 8, [[0.1, 0.0]] * 7, [[0.1, 0.0]] * 7 + [[0.0, -0.1]], [[0.1, float("nan")]] * 8,
+])
+def test_bad_drift_is_refused(bad: list) -> None:
+    with pytest.raises(ValueError, match="observed_drift"):
+        Forecaster(_model(), observed_drift=bad)
+
+
+def test_shipped_weights_carry_their_drift(tmp_path) -> None:
+    """``load_pretrained`` reads ``observed_drift`` from the weights' meta; files without it
+    (older weights, the official checkpoints) get none."""
+    import json
+
+    from predictor.train import WEIGHTS_DIR
+
+    for split in ("eth", "hotel", "univ", "zara1", "zara2"):
+        ck = torch.load(WEIGHTS_DIR / f"{split}.pt", map_location="cpu", weights_only=True)
+        meta = json.loads(ck["meta"])
+        drift = load_pretrained(split).observed_drift
+        assert drift is not None and drift.shape == (8, 2) and not drift[-1].any()
+        np.testing.assert_array_equal(drift, meta["observed_drift"])
+        del meta["observed_drift"]
+        ck["meta"] = json.dumps(meta)
+        torch.save(ck, tmp_path / f"{split}.pt")
+        assert load_pretrained(split, path=tmp_path / f"{split}.pt").observed_drift is None
+
+
+def test_calibration_picks_the_best_scale_per_bin() -> None:
+    """On points whose futures are the model's own zero-drift mean for bins 2..8 and far off
+    for bin 1 (a 0.4 m/s drift), the calibration picks 0.4 m/s for bin 1, none for bins 2..7
+    (the objective's spread term penalises what the truth does not need); bin 8 stays 0."""
+    from predictor.online import OnlinePoints
+    from predictor.train import calibrate_observed_drift
+
+    m = _model()
+    fc = Forecaster(m)
+    rng = np.random.default_rng(0)
+    n_sc, per = 24, 8
+    hist = np.cumsum(rng.normal(scale=0.3, size=(n_sc * per, 8, 2)), axis=1)
+    observed = np.tile(np.arange(1, 9), n_sc)
+    fut = fc.predict(hist, 200, 0, observed=observed).mean(2)
+    lead = (np.arange(1, 13) * DT)[None, :, None]
+    off = rng.normal(size=(len(hist), 1, 2)) * 0.4 * lead  # bin 1: 0.4 m/s of unknown drift
+    fut = np.where((observed == 1)[:, None, None], fut + off, fut)
+    pts = OnlinePoints(hist, fut.astype(np.float64), observed,
+                       np.repeat(np.arange(n_sc), per), np.arange(0, n_sc * per + 1, per),
+                       np.arange(n_sc))
+    cal = calibrate_observed_drift(fc, pts, bases=(0.0, 0.4, 1.5), per_speed=(0.0, 0.5),
+                                   target_scenes=n_sc)
+    d = cal["observed_drift"]
+    assert len(d) == 8 and d[-1] == [0.0, 0.0]
+    assert d[:7] == [[0.4, 0.0]] + [[0.0, 0.0]] * 6
+    np.testing.assert_array_equal(fc.observed_drift, d)
+    assert [(r["base"], r["per_speed"]) for r in cal["rows"]] == [
+        (0.0, 0.0), (0.0, 0.5), (0.4, 0.0), (0.4, 0.5), (1.5, 0.0), (1.5, 0.5)]
