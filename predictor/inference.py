@@ -103,7 +103,10 @@ class Forecaster:
             speed = np.sqrt((rel[:, -1] ** 2).sum(-1)) / np.float32(DT)  # (N,) [m/s]
             base, per_speed = self.observed_drift[bins].T
             std = (base + per_speed * speed).astype(np.float32)  # (N,) [m/s]
-            out += (drift * std[:, None, None])[:, None] * lead[None, :, None, None]
+            moved = np.flatnonzero(std > 0)  # full histories (std 0) are left as they are
+            if len(moved):
+                offset = drift[moved] * std[moved, None, None]  # (M, S, 2) [m/s]
+                out[moved] += offset[:, None] * lead[None, :, None, None]
         return out
 
     __call__ = predict
