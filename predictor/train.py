@@ -368,19 +368,32 @@ def calibrate_observed_noise(
     for f in factors:
         fc.observed_noise = np.array([f] * (t_obs - 1) + [1.0])
         r = evaluate_online(pts, fc.predict, seed=seed)
-        row = {"factor": f}
-        for b in range(1, t_obs):
-            x = r[str(b)]
-            row[str(b)] = 0.5 * (x["amd"] + x["amv"]) + 0.5 * (x["ade"] + x["fde"])
-        row["all"] = {k: r["all"][k] for k in ("ade", "fde", "amd", "amv")}
+        row = {"factor": f, **_bin_objectives(r, t_obs)}
         rows.append(row)
         print(f"observed-noise x{f:g}: " + " ".join(
             f"{b}:{row[str(b)]:.2f}" for b in range(1, t_obs)), flush=True)
-    chosen = []
+    chosen = [float(best["factor"]) if best else 1.0 for best in _best_per_bin(rows, t_obs)]
+    return {"observed_noise": chosen + [1.0], "rows": rows}
+
+
+def _bin_objectives(result: dict, t_obs: int) -> dict:
+    """Per observed-frame bin 1..t_obs-1 of an online evaluation, the calibration objective
+    (AMD + AMV)/2 + (ADE + FDE)/2; under ``"all"``, the pooled ADE/FDE [m], AMD and AMV."""
+    row: dict = {}
+    for b in range(1, t_obs):
+        x = result[str(b)]
+        row[str(b)] = 0.5 * (x["amd"] + x["amv"]) + 0.5 * (x["ade"] + x["fde"])
+    row["all"] = {m: result["all"][m] for m in ("ade", "fde", "amd", "amv")}
+    return row
+
+
+def _best_per_bin(rows: list[dict], t_obs: int) -> list[dict | None]:
+    """For each bin 1..t_obs-1, the row of lowest finite objective (None: no finite one)."""
+    best = []
     for b in range(1, t_obs):
         ok = [r for r in rows if np.isfinite(r[str(b)])]
-        chosen.append(float(min(ok, key=lambda r: r[str(b)])["factor"]) if ok else 1.0)
-    return {"observed_noise": chosen + [1.0], "rows": rows}
+        best.append(min(ok, key=lambda r: r[str(b)]) if ok else None)
+    return best
 
 
 DRIFT_BASES = (0.0, 0.05, 0.1, 0.2, 0.3)  # [m/s] tried by calibrate_observed_drift
@@ -411,19 +424,12 @@ def calibrate_observed_drift(
         for k in per_speed:
             fc.observed_drift = np.array([[base, k]] * (t_obs - 1) + [[0.0, 0.0]])  # type: ignore[attr-defined]
             r = evaluate_online(pts, fc.predict, seed=seed)  # type: ignore[attr-defined]
-            row: dict = {"base": base, "per_speed": k}
-            for b in range(1, t_obs):
-                x = r[str(b)]
-                row[str(b)] = 0.5 * (x["amd"] + x["amv"]) + 0.5 * (x["ade"] + x["fde"])
-            row["all"] = {m: r["all"][m] for m in ("ade", "fde", "amd", "amv")}
+            row = {"base": base, "per_speed": k, **_bin_objectives(r, t_obs)}
             rows.append(row)
             print(f"observed drift {base:g} m/s + {k:g} x speed: " + " ".join(
                 f"{b}:{row[str(b)]:.3f}" for b in range(1, t_obs)), flush=True)
-    chosen = []
-    for b in range(1, t_obs):
-        ok = [r for r in rows if np.isfinite(r[str(b)])]
-        best = min(ok, key=lambda r: r[str(b)]) if ok else {"base": 0.0, "per_speed": 0.0}
-        chosen.append([float(best["base"]), float(best["per_speed"])])
+    chosen = [[float(best["base"]), float(best["per_speed"])] if best else [0.0, 0.0]
+              for best in _best_per_bin(rows, t_obs)]
     chosen.append([0.0, 0.0])
     fc.observed_drift = np.array(chosen)  # type: ignore[attr-defined]
     return {"observed_drift": chosen, "rows": rows}
