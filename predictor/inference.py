@@ -84,7 +84,8 @@ class Forecaster:
         s = int(num_samples)
         rng = as_generator(rng)
         eps = standard_normal_noise(rng, s)
-        drift = None if self.observed_drift is None else standard_normal_noise(rng, s, h.shape[0])
+        scales = self.observed_drift  # (8, 2) or None (no drift term, no draw)
+        drift = None if scales is None else standard_normal_noise(rng, s, h.shape[0])
         if h.shape[0] == 0:
             return np.zeros((0, self.model.t_pred, s, 2), dtype=np.float32)
         rel = np.zeros(h.shape, dtype=np.float32)
@@ -98,10 +99,10 @@ class Forecaster:
             bins = np.minimum(obs, t_obs).astype(np.int64) - 1
             factor = self.observed_noise[bins]
         out = self._sampler.sample(rel, eps, h[:, -1], factor)
-        if drift is not None and self.observed_drift is not None:
+        if drift is not None and scales is not None:
             lead = (np.arange(1, self.model.t_pred + 1) * DT).astype(np.float32)  # [s]
             speed = np.sqrt((rel[:, -1] ** 2).sum(-1)) / np.float32(DT)  # (N,) [m/s]
-            base, per_speed = self.observed_drift[bins].T
+            base, per_speed = scales[bins].T
             std = (base + per_speed * speed).astype(np.float32)  # (N,) [m/s]
             moved = np.flatnonzero(std > 0)  # full histories (std 0) are left as they are
             if len(moved):

@@ -449,9 +449,7 @@ def calibrate_drift_file(path: Path, split: str) -> dict:
     meta["observed_drift"] = cal["observed_drift"]
     meta["observed_drift_calibration"] = cal["rows"]
     ck["meta"] = json.dumps(meta)
-    tmp = path.with_suffix(".tmp")
-    torch.save(ck, tmp)
-    os.replace(tmp, path)
+    _save_checkpoint(ck, path)
     print(f"observed drift (bins 1..8; base [m/s], per speed): {cal['observed_drift']} -> {path}")
     return cal
 
@@ -499,15 +497,15 @@ def calibrate_run(
 def save_weights(model: SocialImplicit, path: Path, cfg: TrainConfig, meta: dict) -> None:
     """Write a float32 weights file: state dict + config + metadata (loadable weights_only)."""
     sd = {k: v.detach().to(torch.float32).clone() for k, v in model.state_dict().items()}
+    _save_checkpoint(
+        {"state_dict": sd, "config": json.dumps(asdict(cfg)), "meta": json.dumps(meta)}, path)
+
+
+def _save_checkpoint(ck: dict, path: Path) -> None:
+    """``torch.save`` ``ck`` to ``path`` through a temporary file, so no half-written file is
+    left."""
     tmp = path.with_suffix(".tmp")
-    torch.save(
-        {
-            "state_dict": sd,
-            "config": json.dumps(asdict(cfg)),
-            "meta": json.dumps(meta),
-        },
-        tmp,
-    )
+    torch.save(ck, tmp)
     os.replace(tmp, path)
 
 
