@@ -38,11 +38,18 @@ class Forecaster:
     Default ``None``: no drift term and no draw, so the random streams stay those of the model
     alone (zeros draw and add nothing). Full histories (``observed=None``) read bin 8.
     Calibrated on online validation (:func:`predictor.train.calibrate_observed_drift`).
+
+    ``observed_anchor`` (8,) weights in [0, 1]: the sample cloud of an agent observed for ``n``
+    frames is shifted by ``observed_anchor[n - 1]`` x (constant-velocity path - the cloud's
+    sample mean) [m] (1: the cloud is recentred on the path of the last observed velocity; its
+    shape is kept), before the drift is added. Deterministic (no draw); default ``None``, no
+    shift. Calibrated with the drift (:func:`predictor.train.calibrate_observed_drift`).
     """
 
     def __init__(
         self, model: SocialImplicit, *, name: str = "social-implicit",
         observed_noise: object = None, observed_drift: object = None,
+        observed_anchor: object = None,
     ) -> None:
         self.model = model.float().eval()
         self.name = name
@@ -53,6 +60,8 @@ class Forecaster:
         self.observed_noise = on
         self.observed_drift = (None if observed_drift is None
                                else observed_drift_array(observed_drift, model.t_obs))
+        self.observed_anchor = (None if observed_anchor is None
+                                else observed_anchor_array(observed_anchor, model.t_obs))
         self.refresh()
 
     def refresh(self) -> None:
@@ -99,8 +108,17 @@ class Forecaster:
             bins = np.minimum(obs, t_obs).astype(np.int64) - 1
             factor = self.observed_noise[bins]
         out = self._sampler.sample(rel, eps, h[:, -1], factor)
+        lead = (np.arange(1, self.model.t_pred + 1) * DT).astype(np.float32)  # [s]
+        anchor = self.observed_anchor  # (8,) or None (no shift)
+        if anchor is not None:
+            w = anchor[bins].astype(np.float32)  # (N,)
+            shifted = np.flatnonzero(w > 0)
+            if len(shifted):
+                cv = (h[shifted, -1, None, :].astype(np.float32)
+                      + (rel[shifted, -1] / np.float32(DT))[:, None, :] * lead[None, :, None])
+                gap = cv - out[shifted].mean(axis=2)  # (M, 12, 2) [m]
+                out[shifted] += w[shifted, None, None, None] * gap[:, :, None, :]
         if drift is not None and scales is not None:
-            lead = (np.arange(1, self.model.t_pred + 1) * DT).astype(np.float32)  # [s]
             speed = np.sqrt((rel[:, -1] ** 2).sum(-1)) / np.float32(DT)  # (N,) [m/s]
             base, per_speed = scales[bins].T
             std = (base + per_speed * speed).astype(np.float32)  # (N,) [m/s]
@@ -145,6 +163,15 @@ def observed_drift_array(drift: object, t_obs: int) -> np.ndarray:
     return d
 
 
+def observed_anchor_array(anchor: object, t_obs: int) -> np.ndarray:
+    """``anchor`` as (t_obs,) float64 recentring weights per observed-frame bin; ``ValueError``
+    unless finite and in [0, 1]."""
+    a = np.asarray(anchor, dtype=np.float64)
+    if a.shape != (t_obs,) or not np.all(np.isfinite(a)) or np.any(a < 0) or np.any(a > 1):
+        raise ValueError(f"observed_anchor must be {t_obs} weights in [0, 1], got {a}")
+    return a
+
+
 def predict_samples(
     model: SocialImplicit, histories: object, num_samples: int, rng: object = None
 ) -> np.ndarray:
@@ -182,4 +209,5 @@ def load_pretrained(split: str, *, path: object = None) -> Forecaster:
     model.load_state_dict(ck["state_dict"])
     meta = json.loads(ck.get("meta", "{}"))
     return Forecaster(model, name=f"ours-{split}", observed_noise=meta.get("observed_noise"),
-                      observed_drift=meta.get("observed_drift"))
+                      observed_drift=meta.get("observed_drift"),
+                      observed_anchor=meta.get("observed_anchor"))

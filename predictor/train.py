@@ -398,59 +398,77 @@ def _best_per_bin(rows: list[dict], t_obs: int) -> list[dict | None]:
 
 DRIFT_BASES = (0.0, 0.05, 0.1, 0.2, 0.3)  # [m/s] tried by calibrate_observed_drift
 DRIFT_PER_SPEED = (0.0, 0.05, 0.1, 0.2)  # [1] (x the agent's last observed speed)
+ANCHOR_WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # recentring toward constant velocity, tried with
+# the drift by calibrate_observed_drift(anchors=...) (--calibrate-drift ... --anchor)
 
 
 def calibrate_observed_drift(
     forecaster: object, points: object, *,
     bases: tuple[float, ...] = DRIFT_BASES, per_speed: tuple[float, ...] = DRIFT_PER_SPEED,
-    target_scenes: int = 300, seed: int = 0,
+    anchors: tuple[float, ...] | None = None, target_scenes: int = 300, seed: int = 0,
 ) -> dict:
     """Per observed-frame bin 1..7, the per-agent velocity drift (base [m/s], per unit of
     speed; :class:`predictor.inference.Forecaster` ``observed_drift``; bin 8, the full
     histories of Table 1, stays 0) that minimises that bin's (AMD + AMV)/2 + (ADE + FDE)/2 on
-    the online-protocol val points, on top of the forecaster's calibrated input noise.
+    the online-protocol val points, on top of the forecaster's calibrated input noise; with
+    ``anchors``, jointly with the weight of the recentring toward constant velocity
+    (``observed_anchor``; bin 8 stays 0).
 
-    A bin's samples depend only on its own agents' drift, so each (base, per-speed) pair of the
-    grid is tried for bins 1..7 at once (one evaluation per pair, the same random draws for
-    every pair). Sets the forecaster's ``observed_drift``; returns the chosen (8, 2) scales and
-    the table."""
+    A bin's samples depend only on its own agents' drift and anchor, so each grid point is
+    tried for bins 1..7 at once (one evaluation per point, the same random draws for every
+    point). Sets the forecaster's ``observed_drift`` (and ``observed_anchor``); returns the
+    chosen (8, 2) scales (and 8 weights) and the table."""
     from predictor.online import evaluate_online
 
     pts = points.every_nth_scene(max(1, points.num_scenes // target_scenes))  # type: ignore[attr-defined]
     fc = forecaster
     t_obs = fc.obs_len  # type: ignore[attr-defined]
     rows = []
-    for base in bases:
-        for k in per_speed:
-            fc.observed_drift = np.array([[base, k]] * (t_obs - 1) + [[0.0, 0.0]])  # type: ignore[attr-defined]
-            r = evaluate_online(pts, fc.predict, seed=seed)  # type: ignore[attr-defined]
-            row = {"base": base, "per_speed": k, **_bin_objectives(r, t_obs)}
-            rows.append(row)
-            print(f"observed drift {base:g} m/s + {k:g} x speed: " + " ".join(
-                f"{b}:{row[str(b)]:.3f}" for b in range(1, t_obs)), flush=True)
-    chosen = [[float(best["base"]), float(best["per_speed"])] if best else [0.0, 0.0]
-              for best in _best_per_bin(rows, t_obs)]
+    for w in (None,) if anchors is None else anchors:  # None: the forecaster's anchor kept
+        if w is not None:
+            fc.observed_anchor = np.array([w] * (t_obs - 1) + [0.0])  # type: ignore[attr-defined]
+        for base in bases:
+            for k in per_speed:
+                fc.observed_drift = np.array([[base, k]] * (t_obs - 1) + [[0.0, 0.0]])  # type: ignore[attr-defined]
+                r = evaluate_online(pts, fc.predict, seed=seed)  # type: ignore[attr-defined]
+                row = {"base": base, "per_speed": k, **({} if w is None else {"anchor": w}),
+                       **_bin_objectives(r, t_obs)}
+                rows.append(row)
+                print(("" if w is None else f"anchor {w:g}, ")
+                      + f"observed drift {base:g} m/s + {k:g} x speed: " + " ".join(
+                          f"{b}:{row[str(b)]:.3f}" for b in range(1, t_obs)), flush=True)
+    best = _best_per_bin(rows, t_obs)
+    chosen = [[float(r["base"]), float(r["per_speed"])] if r else [0.0, 0.0] for r in best]
     chosen.append([0.0, 0.0])
     fc.observed_drift = np.array(chosen)  # type: ignore[attr-defined]
-    return {"observed_drift": chosen, "rows": rows}
+    out: dict = {"observed_drift": chosen, "rows": rows}
+    if anchors is not None:
+        out["observed_anchor"] = [float(r["anchor"]) if r else 0.0 for r in best] + [0.0]
+        fc.observed_anchor = np.array(out["observed_anchor"])  # type: ignore[attr-defined]
+    return out
 
 
-def calibrate_drift_file(path: Path, split: str) -> dict:
-    """Choose ``observed_drift`` for the weights file ``path`` (trained with ``split`` held
-    out) on ``split``'s online val points and store it in the file's meta (rewritten
-    atomically; the model's weights are unchanged)."""
+def calibrate_drift_file(path: Path, split: str, *, anchor: bool = False) -> dict:
+    """Choose ``observed_drift`` (with ``anchor``, jointly with ``observed_anchor``) for the
+    weights file ``path`` (trained with ``split`` held out) on ``split``'s online val points
+    and store it in the file's meta (rewritten atomically; the model's weights are unchanged)."""
     from predictor.inference import load_pretrained
     from predictor.online import load_points
 
     fc = load_pretrained(split, path=path)
-    cal = calibrate_observed_drift(fc, load_points(split, "val"))
+    cal = calibrate_observed_drift(fc, load_points(split, "val"),
+                                   anchors=ANCHOR_WEIGHTS if anchor else None)
     ck = torch.load(path, map_location="cpu", weights_only=True)
     meta = json.loads(ck.get("meta", "{}"))
     meta["observed_drift"] = cal["observed_drift"]
     meta["observed_drift_calibration"] = cal["rows"]
+    if anchor:
+        meta["observed_anchor"] = cal["observed_anchor"]
     ck["meta"] = json.dumps(meta)
     _save_checkpoint(ck, path)
     print(f"observed drift (bins 1..8; base [m/s], per speed): {cal['observed_drift']} -> {path}")
+    if anchor:
+        print(f"observed anchor (bins 1..8): {cal['observed_anchor']} -> {path}")
     return cal
 
 
@@ -540,6 +558,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--calibrate-drift", type=Path, default=None, metavar="WEIGHTS",
                    help="only choose the per-observed-frame velocity drift (bins 1..7) of this "
                         "weights file on the split's online val points, stored in its meta")
+    p.add_argument("--anchor", action="store_true",
+                   help="with --calibrate-drift: choose it jointly with the per-observed-frame "
+                        "recentring toward constant velocity (observed_anchor)")
     p.add_argument("--init", default=d.init,
                    help="start from this weights file (e.g. a run's calibrated.pt) (fine-tuning)")
     p.add_argument("--seed", type=int, default=d.seed)
@@ -557,7 +578,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     if a.calibrate_drift is not None:
-        calibrate_drift_file(a.calibrate_drift, a.split)
+        calibrate_drift_file(a.calibrate_drift, a.split, anchor=a.anchor)
         return
     cfg = TrainConfig(
         split=a.split, epochs=a.epochs, lr=a.lr, optimizer=a.optimizer, lr_drop_epoch=a.lr_drop_epoch,
