@@ -1,7 +1,9 @@
 """The per-agent velocity drift of :class:`predictor.inference.Forecaster` (``observed_drift``):
 a pure velocity offset per (agent, sample), its scale set by the agent's observed-frame bin
 (base [m/s] + a factor x the last observed speed), that leaves the model's own samples and
-random streams alone when absent; and its calibration."""
+random streams alone when absent; and its calibration. Also the recentring toward constant
+velocity (``observed_anchor``): per bin, the cloud moves by a weight x (the constant-velocity
+path - its sample mean), keeping its shape; calibrated jointly with the drift."""
 
 from __future__ import annotations
 
@@ -129,3 +131,99 @@ def test_calibration_picks_the_best_scale_per_bin() -> None:
     np.testing.assert_array_equal(fc.observed_drift, d)
     assert [(r["base"], r["per_speed"]) for r in cal["rows"]] == [
         (0.0, 0.0), (0.0, 0.5), (0.4, 0.0), (0.4, 0.5), (1.5, 0.0), (1.5, 0.5)]
+
+
+def _cv_path(hist: np.ndarray) -> np.ndarray:
+    """(N, 12, 2) [m]: the last position plus the last observed velocity x lead time."""
+    v = (hist[:, -1] - hist[:, -2]) / DT
+    return hist[:, -1, None] + v[:, None] * (np.arange(1, 13) * DT)[None, :, None]
+
+
+def test_anchor_recentres_the_cloud_and_keeps_its_shape() -> None:
+    """Weight 1 puts the sample mean on the constant-velocity path, 0.5 halfway, 0 (and bin 8
+    without observed counts) leaves the samples as they are; the deviations from the mean are
+    unchanged, and the random stream is the model's alone."""
+    m = _model()
+    hist = _histories()
+    observed = np.array([2, 3, 8, 5])
+    anchor = [0.0, 1.0, 0.5, 0.0, 0.25, 0.0, 0.0, 0.0]
+    g1, g2 = np.random.default_rng(4), np.random.default_rng(4)
+    base = Forecaster(m).predict(hist, 50, g1, observed=observed)
+    got = Forecaster(m, observed_anchor=anchor).predict(hist, 50, g2, observed=observed)
+    assert g1.bit_generator.state == g2.bit_generator.state
+    cv = _cv_path(hist)
+    mean_b, mean_g = base.mean(2), got.mean(2)
+    for i, w in enumerate([1.0, 0.5, 0.0, 0.25]):
+        np.testing.assert_allclose(mean_g[i], mean_b[i] + w * (cv[i] - mean_b[i]), atol=1e-4)
+    np.testing.assert_allclose(got - mean_g[:, :, None], base - mean_b[:, :, None], atol=1e-4)
+    np.testing.assert_array_equal(got[2], base[2])
+    full = Forecaster(m, observed_anchor=anchor).predict(hist, 50, 4)
+    np.testing.assert_array_equal(full, Forecaster(m).predict(hist, 50, 4))
+
+
+def test_anchor_applies_before_the_drift() -> None:
+    """With both, the drift is added to the recentred cloud: the difference to the anchor-only
+    samples is the drift's offset x lead time, whatever the anchor."""
+    m = _model()
+    hist = _histories()
+    observed = np.array([2, 2, 2, 2])
+    drift = np.array([[0.0, 0.0], [0.3, 0.0]] + [[0.0, 0.0]] * 6)
+    anchor = [0.0, 1.0] + [0.0] * 6
+    a = Forecaster(m, observed_anchor=anchor, observed_drift=np.zeros((8, 2))).predict(
+        hist, 30, 9, observed=observed)
+    b = Forecaster(m, observed_anchor=anchor, observed_drift=drift).predict(
+        hist, 30, 9, observed=observed)
+    vel = (b - a) / (np.arange(1, 13) * DT)[None, :, None, None]
+    np.testing.assert_allclose(vel, np.broadcast_to(vel[:, :1], vel.shape), atol=1e-4)
+    assert np.abs(vel).max() > 0
+
+
+@pytest.mark.parametrize("bad", [[0.5] * 7, [1.5] + [0.0] * 7, [-0.1] + [0.0] * 7,
+                                 [float("nan")] * 8])
+def test_bad_anchor_is_refused(bad: list) -> None:
+    with pytest.raises(ValueError, match="observed_anchor"):
+        Forecaster(_model(), observed_anchor=bad)
+
+
+def test_joint_calibration_picks_the_anchor_the_truth_follows() -> None:
+    """Futures on the constant-velocity path for bins 1..4 and on the model's own mean for
+    bins 5..8: the joint calibration recentres bins 1..4 fully, leaves 5..7 alone, and keeps
+    bin 8 at 0; the drift grid is crossed with every anchor weight."""
+    from predictor.online import OnlinePoints
+    from predictor.train import calibrate_observed_drift
+
+    fc = Forecaster(_model())
+    rng = np.random.default_rng(0)
+    n_sc, per = 24, 8
+    hist = np.cumsum(rng.normal(scale=0.3, size=(n_sc * per, 8, 2)), axis=1)
+    observed = np.tile(np.arange(1, 9), n_sc)
+    own = fc.predict(hist, 400, 0, observed=observed).mean(2)
+    fut = np.where((observed <= 4)[:, None, None], _cv_path(hist), own)
+    pts = OnlinePoints(hist, fut.astype(np.float64), observed,
+                       np.repeat(np.arange(n_sc), per), np.arange(0, n_sc * per + 1, per),
+                       np.arange(n_sc))
+    cal = calibrate_observed_drift(fc, pts, bases=(0.0,), per_speed=(0.0,),
+                                   anchors=(0.0, 1.0), target_scenes=n_sc)
+    assert cal["observed_anchor"] == [1.0] * 4 + [0.0] * 4
+    np.testing.assert_array_equal(fc.observed_anchor, cal["observed_anchor"])
+    assert [r["anchor"] for r in cal["rows"]] == [0.0, 1.0]
+
+
+def test_shipped_weights_carry_their_anchor(tmp_path) -> None:
+    """``load_pretrained`` reads ``observed_anchor`` from the weights' meta (bin 8, the full
+    histories of Table 1, at 0); files without it (older weights) get none."""
+    import json
+
+    from predictor.inference import load_pretrained
+    from predictor.train import WEIGHTS_DIR
+
+    for split in ("eth", "hotel", "univ", "zara1", "zara2"):
+        ck = torch.load(WEIGHTS_DIR / f"{split}.pt", map_location="cpu", weights_only=True)
+        meta = json.loads(ck["meta"])
+        anchor = load_pretrained(split).observed_anchor
+        assert anchor is not None and anchor.shape == (8,) and anchor[-1] == 0.0
+        np.testing.assert_array_equal(anchor, meta["observed_anchor"])
+        del meta["observed_anchor"]
+        ck["meta"] = json.dumps(meta)
+        torch.save(ck, tmp_path / f"{split}.pt")
+        assert load_pretrained(split, path=tmp_path / f"{split}.pt").observed_anchor is None
