@@ -9,6 +9,11 @@ from crowdenv.data.trajectories import ANNOTATION_DT
 DT = ANNOTATION_DT  # [s] between observed and predicted positions
 
 
+def lead_times(horizon: int) -> np.ndarray:
+    """(horizon,) float64 lead times [s] of the predicted steps: DT, 2 DT, ..., horizon DT."""
+    return np.arange(1, horizon + 1) * DT
+
+
 def checked_histories(histories: np.ndarray, num_samples: int) -> np.ndarray:
     """``histories`` as float64 (N, H, 2) [m]; ``ValueError`` for a wrong shape, NaN/inf or
     ``num_samples`` < 1."""
@@ -49,7 +54,7 @@ class ConstantVelocityPredictor:
         n = h.shape[0]
         v = (h[:, -1] - h[:, -2]) / DT if h.shape[1] > 1 else np.zeros((n, 2))
         noise = rng.standard_normal((n, 1, num_samples, 2)) * self.noise_std
-        t = (np.arange(1, self.horizon + 1) * DT)[None, :, None, None]  # [s]
+        t = lead_times(self.horizon)[None, :, None, None]  # [s]
         out = h[:, -1][:, None, None, :] + (v[:, None, None, :] + noise) * t
         return out.astype(np.float32)
 

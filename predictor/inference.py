@@ -10,6 +10,7 @@ import numpy as np
 import torch
 
 from crowdenv.data import official_checkpoint_path
+from predictor.constant_velocity import lead_times
 from predictor.model import DT, SocialImplicit, ZoneMode, noise_sigmas_for
 from predictor.sampler import SceneSampler
 
@@ -108,7 +109,7 @@ class Forecaster:
             bins = np.minimum(obs, t_obs).astype(np.int64) - 1
             factor = self.observed_noise[bins]
         out = self._sampler.sample(rel, eps, h[:, -1], factor)
-        lead = (np.arange(1, self.model.t_pred + 1) * DT).astype(np.float32)  # [s]
+        lead = lead_times(self.model.t_pred).astype(np.float32)  # [s]
         anchor = self.observed_anchor  # (8,) or None (no shift)
         if anchor is not None:
             w = anchor[bins].astype(np.float32)  # (N,)
