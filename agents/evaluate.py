@@ -5,9 +5,10 @@
 
 Policies: ``goal`` (straight at the goal), ``orca`` (ORCA, the robot taking full responsibility),
 ``stand_still`` (the zero action), ``privileged`` (MPC on everyone's true future from the replay:
-an upper bound), ``mpc:<forecaster>[:<noise_std>]`` (MPC on the observation's forecast clouds;
-forecaster = an env ``predictor.type``: ``social_implicit``, ``official``, ``constant_velocity``
-(optional noise [m/s], e.g. ``mpc:constant_velocity:0``), ``static``, ``ground_truth``; or
+an upper bound), ``mpc:<forecaster>[:<option>]`` (MPC on the observation's forecast clouds;
+forecaster = an env ``predictor.type``: ``social_implicit`` (optional folder of ``<scene>.pt``
+weights, e.g. an earlier stage's), ``official``, ``constant_velocity`` (optional noise [m/s],
+e.g. ``mpc:constant_velocity:0``), ``static``, ``ground_truth``; or
 ``none``: the observed velocities extrapolated), and PPO policy folders (``model.zip`` +
 ``config.yml`` holding the observation pipeline it was
 trained with; a training run folder works too: its ``best_model.zip`` is used). By default: both
@@ -67,16 +68,29 @@ def is_builtin(spec: str) -> bool:
     return spec in BASELINES or spec in PLANNERS or spec.startswith("mpc:")
 
 
-def mpc_predictor(spec: str) -> dict[str, Any]:
-    """The env ``predictor`` override of an ``mpc:<forecaster>[:<noise_std>]`` spec."""
+def mpc_predictor(spec: str, scene: str | None = None) -> dict[str, Any]:
+    """The env ``predictor`` override of an ``mpc:<forecaster>[:<option>]`` spec: the option is
+    the noise std [m/s] of ``constant_velocity``, or for ``social_implicit`` a folder of weights
+    files ``<scene>.pt`` used instead of the shipped ones (e.g. an earlier stage's; resolved
+    when ``scene`` is given)."""
     parts = spec.split(":")
     if parts[0] != "mpc" or len(parts) not in (2, 3) or parts[1] not in MPC_FORECASTERS:
-        raise ValueError(f"policy {spec!r}: expected mpc:<forecaster>[:<noise_std>] with forecaster "
-                         f"one of {MPC_FORECASTERS}")
+        raise ValueError(f"policy {spec!r}: expected mpc:<forecaster>[:<noise_std>|:<weights folder>] "
+                         f"with forecaster one of {MPC_FORECASTERS}")
     override: dict[str, Any] = {"type": parts[1]}
-    if len(parts) == 3:
+    if len(parts) == 3 and parts[1] == "social_implicit":
+        folder = Path(parts[2])
+        if not folder.is_dir():
+            raise ValueError(f"policy {spec!r}: weights folder {folder} does not exist")
+        if scene is not None:
+            weights = folder / f"{scene}.pt"
+            if not weights.is_file():
+                raise ValueError(f"policy {spec!r}: no weights file {weights} for scene {scene!r}")
+            override["weights"] = str(weights)
+    elif len(parts) == 3:
         if parts[1] != "constant_velocity":
-            raise ValueError(f"policy {spec!r}: a noise level applies to constant_velocity only")
+            raise ValueError(f"policy {spec!r}: a noise level applies to constant_velocity only "
+                             "(a weights folder to social_implicit)")
         try:
             override["noise_std"] = float(parts[2])
         except ValueError:
@@ -113,6 +127,8 @@ def policy_label(spec: str) -> str:
     if spec.startswith("mpc:"):
         p = mpc_predictor(spec)
         extra = f", noise {p['noise_std']:g} m/s" if "noise_std" in p else ""
+        if p["type"] == "social_implicit" and spec.count(":") == 2:
+            extra = f", weights {spec.split(':')[2]}"
         return f"MPC ({p['type']}{extra})"
     from agents.train_ppo import load_hyperparams
 
@@ -164,7 +180,7 @@ def build(spec: str, scene: str, rerun: Any = None, pedestrians: str = "replay",
     if spec in PLANNERS or spec.startswith("mpc:"):
         from agents.planners import MpcPolicy, PrivilegedPolicy, StandStillPolicy
 
-        predictor = mpc_predictor(spec) if spec.startswith("mpc:") else {"type": "none"}
+        predictor = mpc_predictor(spec, scene) if spec.startswith("mpc:") else {"type": "none"}
         env = gym.make(env_id, config={"predictor": predictor}, **scenario)
         if rerun is not None:
             env = rerun(env)
@@ -388,7 +404,8 @@ def write(rows: list[dict[str, Any]], out: Path, episodes: int, seed: int, argv:
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policies", nargs="+", default=None,
-                    help="goal, orca, stand_still, privileged, mpc:<forecaster>[:<noise>] and/or PPO "
+                    help="goal, orca, stand_still, privileged, mpc:<forecaster>[:<noise>|:<weights "
+                         "folder>] and/or PPO "
                          "folders (default: the planners and baselines of DEFAULT_POLICIES, then "
                          "agents/policies/*)")
     ap.add_argument("--scenes", nargs="+", choices=sorted(SCENE_IDS), default=list(SCENE_IDS))

@@ -321,3 +321,21 @@ def test_evaluate_builds_planner_rows_with_paired_tests(tmp_path):
         mpc_predictor("mpc:oracle")
     with pytest.raises(SystemExit):
         main(["--policies", "mpc:static:0.3", "--episodes", "1"])
+
+
+def test_mpc_spec_with_a_weights_folder(tmp_path):
+    """``mpc:social_implicit:<folder>`` loads ``<folder>/<scene>.pt`` instead of the shipped
+    file; a missing folder or file is an error naming it."""
+    from agents.evaluate import mpc_predictor, policy_label
+
+    (tmp_path / "eth.pt").write_bytes(b"")
+    spec = f"mpc:social_implicit:{tmp_path}"
+    assert mpc_predictor(spec) == {"type": "social_implicit"}
+    assert mpc_predictor(spec, "eth") == {"type": "social_implicit", "weights": str(tmp_path / "eth.pt")}
+    assert policy_label(spec) == f"MPC (social_implicit, weights {tmp_path})"
+    with pytest.raises(ValueError, match="hotel.pt"):
+        mpc_predictor(spec, "hotel")
+    with pytest.raises(ValueError, match="does not exist"):
+        mpc_predictor(f"mpc:social_implicit:{tmp_path / 'missing'}")
+    with pytest.raises(ValueError, match="noise level"):
+        mpc_predictor("mpc:static:0.3")
