@@ -339,3 +339,35 @@ def test_mpc_spec_with_a_weights_folder(tmp_path):
         mpc_predictor(f"mpc:social_implicit:{tmp_path / 'missing'}")
     with pytest.raises(ValueError, match="noise level"):
         mpc_predictor("mpc:static:0.3")
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
+def test_mpc_on_a_weights_folder_with_the_shipped_file_runs_the_same_episodes(tmp_path):
+    """A folder holding a copy of the shipped weights gives the shipped planner's episodes; one
+    whose file lacks the recentring (stage 3's form) gives other forecasts, so it is read."""
+    import json
+    import shutil
+    from pathlib import Path
+
+    import torch
+
+    import predictor
+    from agents.evaluate import main
+
+    shipped = Path(predictor.__file__).with_name("weights") / "hotel.pt"
+    same, other = tmp_path / "same", tmp_path / "other"
+    same.mkdir()
+    other.mkdir()
+    shutil.copy(shipped, same / "hotel.pt")
+    ck = torch.load(shipped, map_location="cpu", weights_only=True)
+    meta = json.loads(ck["meta"])
+    del meta["observed_anchor"]
+    torch.save({**ck, "meta": json.dumps(meta)}, other / "hotel.pt")
+    rows = main(["--scenes", "hotel", "--episodes", "2", "--out", str(tmp_path / "out"), "--policies",
+                 "mpc:social_implicit", f"mpc:social_implicit:{same}", f"mpc:social_implicit:{other}"])
+    assert [r["policy"] for r in rows] == ["MPC (social_implicit)", f"MPC (social_implicit, weights {same})",
+                                           f"MPC (social_implicit, weights {other})"]
+    assert rows[0]["per_episode"] == rows[1]["per_episode"]
+    assert rows[0]["pred_ade"] == rows[1]["pred_ade"]  # the same forecasts, not only outcomes
+    assert rows[2]["pred_ade"] != rows[0]["pred_ade"]
