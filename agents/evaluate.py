@@ -225,8 +225,10 @@ def evaluate(
     log: Any = print,
     pedestrians: str = "replay",
     arrivals: dict[str, float] | None = None,
+    window: str = "eval",
 ) -> list[dict[str, Any]]:
-    """One summary row per (scene, policy) that applies to the scene."""
+    """One summary row per (scene, policy) that applies to the scene (``window``: the episodes'
+    start-time windows, ``eval`` (the benchmark) or ``train``)."""
     rows = []
     for scene in scenes:
         for spec in specs:
@@ -238,8 +240,9 @@ def evaluate(
                 single = len(specs) * len(scenes) == 1
                 wrap = _recorder(rerun_path, scene, label, rerun_episodes, single=single)
             start = time.perf_counter()
-            results = episode_results(spec, scene, range(seed, seed + episodes), wrap, pedestrians, arrivals)
-            row = make_row(scene, spec, label, results, time.perf_counter() - start, pedestrians)
+            results = episode_results(spec, scene, range(seed, seed + episodes), wrap, pedestrians, arrivals,
+                                      window)
+            row = make_row(scene, spec, label, results, time.perf_counter() - start, pedestrians, window)
             rows.append(row)
             log_row(row, log)
     return rows
@@ -252,25 +255,26 @@ def applies(spec: str, scene: str) -> bool:
 
 
 def episode_results(spec: str, scene: str, seeds: Any, wrap: Any = None, pedestrians: str = "replay",
-                    arrivals: dict[str, float] | None = None) -> list[dict[str, Any]]:
-    """Each episode's ``episode_metrics`` of ``spec`` on ``scene``, one episode per seed (evaluation
-    windows), in a freshly built env (:func:`evaluate_on_ray` runs chunks of seeds through this);
-    ``pedestrians`` and ``arrivals``: as in :func:`build`."""
+                    arrivals: dict[str, float] | None = None, window: str = "eval") -> list[dict[str, Any]]:
+    """Each episode's ``episode_metrics`` of ``spec`` on ``scene``, one episode per seed (on the
+    ``window`` start-time windows, default the evaluation ones), in a freshly built env
+    (:func:`evaluate_on_ray` runs chunks of seeds through this); ``pedestrians`` and
+    ``arrivals``: as in :func:`build`."""
     from agents.metrics import run_episodes
 
     env, policy = build(spec, scene, wrap, pedestrians, arrivals)
     try:
-        return run_episodes(env, policy, seeds, window="eval")
+        return run_episodes(env, policy, seeds, window=window)
     finally:
         env.close()
 
 
 def make_row(scene: str, spec: str, label: str, results: list[dict[str, Any]], wall: float,
-             pedestrians: str = "replay") -> dict[str, Any]:
+             pedestrians: str = "replay", window: str = "eval") -> dict[str, Any]:
     """The table row of one (scene, policy) from its episodes' metrics (``wall``: [s])."""
     from agents.metrics import summarize
 
-    row = {"scene": scene, "policy": label, "spec": spec, "pedestrians": pedestrians,
+    row = {"scene": scene, "policy": label, "spec": spec, "pedestrians": pedestrians, "window": window,
            **summarize(results), "wall_s": wall}
     row["extra_pred_keys"] = sorted({k for r in results for k in r if k.startswith("pred_")})
     # per-episode outcomes (JSON only) for paired comparisons between rows
@@ -280,7 +284,7 @@ def make_row(scene: str, spec: str, label: str, results: list[dict[str, Any]], w
 
 def evaluate_on_ray(specs: list[str], scenes: list[str], episodes: int, seed: int, chunk_episodes: int = 50,
                     log: Any = print, progress: bool = True, pedestrians: str = "replay",
-                    arrivals: dict[str, float] | None = None) -> list[dict[str, Any]]:
+                    arrivals: dict[str, float] | None = None, window: str = "eval") -> list[dict[str, Any]]:
     """:func:`evaluate` with episode chunks as Ray tasks: the same rows (``wall_s``: sum of chunks)."""
     import functools
 
@@ -288,9 +292,9 @@ def evaluate_on_ray(specs: list[str], scenes: list[str], episodes: int, seed: in
     from agents.ray_tasks import shard_episodes
 
     cells = [(scene, spec) for scene in scenes for spec in specs if applies(spec, scene)]
-    run = functools.partial(this.episode_results, pedestrians=pedestrians, arrivals=arrivals)
+    run = functools.partial(this.episode_results, pedestrians=pedestrians, arrivals=arrivals, window=window)
     done = shard_episodes(cells, seed, episodes, chunk_episodes, run, progress=progress)
-    rows = [make_row(scene, spec, policy_label(spec), *done[scene, spec], pedestrians)
+    rows = [make_row(scene, spec, policy_label(spec), *done[scene, spec], pedestrians, window)
             for scene, spec in cells]
     for row in rows:
         log_row(row, log)
@@ -356,7 +360,7 @@ def _p(value: float | None) -> str:
     return "<0.001" if value < 0.001 else f"{value:.3f}"
 
 
-def markdown(rows: list[dict[str, Any]], episodes: int, seed: int) -> str:
+def markdown(rows: list[dict[str, Any]], episodes: int, seed: int, window: str = "eval") -> str:
     """The results table (rates with Wilson 95 % intervals; exact McNemar p against the scene's
     ``mpc:constant_velocity`` row where there is one)."""
     tests = paired_p(rows)
@@ -377,7 +381,8 @@ def markdown(rows: list[dict[str, Any]], episodes: int, seed: int) -> str:
         ]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append(f"{episodes} episodes per row (evaluation windows, seeds {seed}..{seed + episodes - 1}); "
+    windows = "evaluation" if window == "eval" else "training"
+    lines.append(f"{episodes} episodes per row ({windows} windows, seeds {seed}..{seed + episodes - 1}); "
                  "rates with Wilson 95 % intervals; p: exact McNemar test against the scene's "
                  "MPC (constant_velocity) row on the same episodes; privileged is an upper bound "
                  "(it reads everyone's true future from the replay); min dist between body "
@@ -387,7 +392,8 @@ def markdown(rows: list[dict[str, Any]], episodes: int, seed: int) -> str:
     return "\n".join(lines)
 
 
-def write(rows: list[dict[str, Any]], out: Path, episodes: int, seed: int, argv: list[str]) -> None:
+def write(rows: list[dict[str, Any]], out: Path, episodes: int, seed: int, argv: list[str],
+          window: str = "eval") -> None:
     out.mkdir(parents=True, exist_ok=True)
     fields = [k for k in rows[0] if k not in ("extra_pred_keys", "per_episode")] if rows else []
     with open(out / "results.csv", "w", newline="", encoding="utf-8") as f:
@@ -395,10 +401,11 @@ def write(rows: list[dict[str, Any]], out: Path, episodes: int, seed: int, argv:
         w.writeheader()
         for r in rows:
             w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in fields})
-    meta = {"episodes": episodes, "seed": seed, "command": "python agents/evaluate.py " + " ".join(argv)}
+    meta = {"episodes": episodes, "seed": seed, "window": window,
+            "command": "python agents/evaluate.py " + " ".join(argv)}
     with open(out / "results.json", "w", encoding="utf-8") as f:
         json.dump({**meta, "rows": rows}, f, indent=2, allow_nan=True)
-    (out / "results.md").write_text(markdown(rows, episodes, seed) + "\n", encoding="utf-8")
+    (out / "results.md").write_text(markdown(rows, episodes, seed, window) + "\n", encoding="utf-8")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -412,6 +419,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--episodes", type=int, default=200, help="episodes per policy and scene")
     ap.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
     ap.add_argument("--out", type=Path, default=RUNS_DIR / "eval", help="results folder")
+    ap.add_argument("--window", choices=("eval", "train"), default="eval",
+                    help="start-time windows of the episodes: eval (the benchmark, default) or train "
+                         "(the windows policies are trained on, for diagnosis)")
     ap.add_argument("--pedestrians", choices=("replay", "reactive"), default="replay",
                     help="replayed pedestrians (default) or reactive ones that avoid the robot")
     ap.add_argument("--start-goal-clearance", type=float, default=None, metavar="M",
@@ -454,14 +464,14 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
 
         init_ray(args.address, args.num_cpus)
         rows = evaluate_on_ray(specs, args.scenes, args.episodes, args.seed, args.chunk_episodes, log=log,
-                               pedestrians=args.pedestrians, arrivals=_arrivals(args))
+                               pedestrians=args.pedestrians, arrivals=_arrivals(args), window=args.window)
     else:
         rows = evaluate(specs, args.scenes, args.episodes, args.seed, args.rerun, args.rerun_episodes,
-                        log=log, pedestrians=args.pedestrians, arrivals=_arrivals(args))
+                        log=log, pedestrians=args.pedestrians, arrivals=_arrivals(args), window=args.window)
     for r in rows:  # portable paths in the outputs
         r["spec"] = _relative(r["spec"])
-    write(rows, args.out, args.episodes, args.seed, argv)
-    print(markdown(rows, args.episodes, args.seed))
+    write(rows, args.out, args.episodes, args.seed, argv, args.window)
+    print(markdown(rows, args.episodes, args.seed, args.window))
     wall = time.perf_counter() - start
     print(f"\n{len(rows)} rows in {wall:.0f} s; results in {args.out}", file=sys.stderr)
     return rows

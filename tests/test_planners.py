@@ -371,3 +371,21 @@ def test_mpc_on_a_weights_folder_with_the_shipped_file_runs_the_same_episodes(tm
     assert rows[0]["per_episode"] == rows[1]["per_episode"]
     assert rows[0]["pred_ade"] == rows[1]["pred_ade"]  # the same forecasts, not only outcomes
     assert rows[2]["pred_ade"] != rows[0]["pred_ade"]
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
+def test_evaluate_on_the_training_windows(tmp_path):
+    """``--window train`` runs the same seeds on the training windows: other episodes, labelled
+    as such in the row, the JSON and the markdown caption."""
+    import json
+
+    from agents.evaluate import main
+
+    args = ["--scenes", "hotel", "--episodes", "3", "--policies", "goal"]
+    train = main([*args, "--window", "train", "--out", str(tmp_path / "train")])
+    evaluation = main([*args, "--out", str(tmp_path / "eval")])
+    assert train[0]["window"] == "train" and evaluation[0]["window"] == "eval"
+    assert train[0]["path_length"] != evaluation[0]["path_length"]
+    assert json.loads((tmp_path / "train" / "results.json").read_text())["window"] == "train"
+    assert "(training windows, seeds 0..2)" in (tmp_path / "train" / "results.md").read_text()
