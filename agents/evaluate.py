@@ -41,6 +41,7 @@ from agents.common import (
     weights_fingerprint,
     wrap_pipeline,
 )
+from crowdenv.envs.sampling import WINDOW_PARTS
 from crowdenv.ids import SCENE_ENV_IDS
 
 BASELINES = ("goal", "orca")
@@ -419,7 +420,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--episodes", type=int, default=200, help="episodes per policy and scene")
     ap.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
     ap.add_argument("--out", type=Path, default=RUNS_DIR / "eval", help="results folder")
-    ap.add_argument("--window", choices=("eval", "train"), default="eval",
+    ap.add_argument("--window", choices=WINDOW_PARTS, default="eval",
                     help="start-time windows of the episodes: eval (the benchmark, default) or train "
                          "(the windows policies are trained on, for diagnosis)")
     ap.add_argument("--pedestrians", choices=("replay", "reactive"), default="replay",

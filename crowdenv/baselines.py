@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from crowdenv.envs.config import ScenarioConfig
+from crowdenv.envs.sampling import WINDOW_PARTS
 
 
 class GoalSeekingPolicy:
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--env", default="CrowdNav-ETH-v0")
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--window", choices=("train", "eval"), default="eval")
+    ap.add_argument("--window", choices=WINDOW_PARTS, default="eval")
     ap.add_argument("--predictor", default="none", help="forecaster in the observation (unused)")
     args = ap.parse_args(argv)
     env = gym.make(args.env, predictor=args.predictor)

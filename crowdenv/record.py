@@ -14,6 +14,8 @@ from typing import Any
 
 import gymnasium as gym
 
+from crowdenv.envs.sampling import WINDOW_PARTS
+
 
 def load_policy(spec: str, env: gym.Env) -> Any:
     """``goal`` or a path to an SB3 PPO zip; anything with ``predict(obs, deterministic=True)``."""
@@ -58,7 +60,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--policy", default="goal", help="'goal' or a path to an SB3 .zip")
     ap.add_argument("--episodes", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--window", choices=("train", "eval"), default="eval")
+    ap.add_argument("--window", choices=WINDOW_PARTS, default="eval")
     ap.add_argument("--out", default="crowdnav.rrd")
     args = ap.parse_args(argv)
     path = record(args.env, args.policy, args.episodes, args.out, args.seed, args.window)
