@@ -29,6 +29,7 @@ from crowdenv.data.catalog import SPLITS
 from predictor.data import (
     SceneSet,
     aug_rotate,
+    aug_speed,
     aug_truncate,
     augment_scene,
     load_scenes,
@@ -56,6 +57,8 @@ class TrainConfig:
     augment: bool = True
     rotate_all: bool = False  # also rotate every training scene by a random angle
     truncate: float = 0.0  # per-agent probability of a history cut to 1..7 frames (env padding)
+    speed_up: float = 0.0  # per-scene probability of displacements scaled by U(1, speed_up_max)
+    speed_up_max: float = 2.5  # [1] largest speed factor of --speed-up (faster crowds than trained)
     val_protocol: str = "windows"  # checkpoint selection: "windows" (8+12 val windows) or "online"
     calibrate_on: str = "windows"  # noise calibration objective: "windows", "online" or "both"
     init: str = ""  # start from this weights file (a shipped/calibrated .pt) instead of zeros
@@ -157,6 +160,9 @@ def train(cfg: TrainConfig, run_dir: Path, *, resume: bool = False, progress: bo
     """Run the training; returns the summary written to ``run_dir / "summary.json"``."""
     from tqdm import tqdm
 
+    if not 0.0 <= cfg.speed_up <= 1.0 or cfg.speed_up_max < 1.0:
+        raise ValueError(f"speed_up must be a probability in [0, 1] and speed_up_max >= 1, got "
+                         f"{cfg.speed_up} and {cfg.speed_up_max}")
     torch.set_num_threads(max(cfg.threads, 1))
     seed_everything(cfg.seed)
     if not cfg.noise_sigmas:
@@ -228,6 +234,9 @@ def train(cfg: TrainConfig, run_dir: Path, *, resume: bool = False, progress: bo
                 batch = [augment_scene(s, rng, train_set) for s in batch]
             if cfg.rotate_all:
                 batch = [aug_rotate(s, rng) for s in batch]
+            if cfg.speed_up > 0:
+                batch = [aug_speed(s, rng, 1.0, cfg.speed_up_max) if rng.random() < cfg.speed_up else s
+                         for s in batch]
             if cfg.truncate > 0:
                 batch = [aug_truncate(s, rng, cfg.truncate) for s in batch]
             obs_rel, tgt_rel, mask, _ = prepare_batch(batch)
@@ -545,6 +554,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--truncate", type=float, default=d.truncate,
                    help="per-agent probability of cutting the observed history to 1..7 frames "
                         "with the env's padding (predictor.history)")
+    p.add_argument("--speed-up", type=float, default=d.speed_up,
+                   help="per-scene probability of scaling the scene's displacements by a factor "
+                        "in [1, --speed-up-max] (crowds faster than the training scenes')")
+    p.add_argument("--speed-up-max", type=float, default=d.speed_up_max)
     p.add_argument("--val-protocol", choices=["windows", "online"], default=d.val_protocol,
                    help="best checkpoint by val 8+12 windows or by the online protocol on val")
     p.add_argument("--calibrate-on", choices=["windows", "online", "both"],
@@ -585,6 +598,7 @@ def main(argv: list[str] | None = None) -> None:
         batch_size=a.batch_size, samples=a.samples, zones=a.zones, select=a.select,
         augment=not a.no_augment, rotate_all=a.rotate_all, seed=a.seed, threads=a.threads,
         max_train_scenes=a.max_train_scenes, truncate=a.truncate, val_protocol=a.val_protocol,
+        speed_up=a.speed_up, speed_up_max=a.speed_up_max,
         calibrate_on=a.calibrate_on or d.calibrate_on, init=a.init,
     )
     factors = tuple(float(x) for x in a.factors.split(","))

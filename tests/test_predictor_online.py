@@ -144,6 +144,25 @@ def test_truncation_augmentation() -> None:
         aug_truncate(traj, rng, 1.5)
 
 
+def test_speed_up_augmentation_scales_every_displacement_by_one_factor(tmp_path) -> None:
+    """``--speed-up`` uses ``aug_speed(traj, rng, 1, max)``: one factor in [1, max] for the whole
+    scene, every agent's path stretched from its first position; bad settings are refused."""
+    from predictor.data import aug_speed
+    from predictor.train import TrainConfig, train
+
+    rng = np.random.default_rng(3)
+    traj = np.cumsum(rng.normal(size=(5, 20, 2)), axis=1)
+    out = aug_speed(traj, rng, 1.0, 2.5)
+    ratio = (out - out[:, :1])[:, 1:] / (traj - traj[:, :1])[:, 1:]
+    f = ratio.flat[0]
+    assert 1.0 <= f <= 2.5
+    np.testing.assert_allclose(ratio, f)
+    np.testing.assert_array_equal(out[:, 0], traj[:, 0])
+    for bad in ({"speed_up": 1.5}, {"speed_up": 0.5, "speed_up_max": 0.8}):
+        with pytest.raises(ValueError, match="speed_up"):
+            train(TrainConfig(**bad), tmp_path)
+
+
 def test_every_nth_scene() -> None:
     rec, _ = _walkers()
     pts = points_of_recording(rec)
