@@ -126,10 +126,9 @@ def policy_label(spec: str) -> str:
     if spec == "privileged":
         return "privileged (upper bound)"
     if spec.startswith("mpc:"):
-        p = mpc_predictor(spec)
-        extra = f", noise {p['noise_std']:g} m/s" if "noise_std" in p else ""
-        if p["type"] == "social_implicit" and spec.count(":") == 2:
-            extra = f", weights {spec.split(':')[2]}"
+        p, option = mpc_predictor(spec), spec.split(":")[2:]
+        extra = (f", noise {p['noise_std']:g} m/s" if "noise_std" in p
+                 else f", weights {option[0]}" if option else "")
         return f"MPC ({p['type']}{extra})"
     from agents.train_ppo import load_hyperparams
 
