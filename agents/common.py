@@ -10,7 +10,9 @@ folder's ``config.yml``), so that evaluation rebuilds exactly what the policy wa
   of order one for the MLP;
 * ``residual`` (optional): the policy corrects the MPC's action (:mod:`agents.residual`);
 * ``actions`` (optional, default ``continuous``): ``fan``, the policy picks one of the MPC's
-  candidate velocities (:mod:`agents.fan_actions`).
+  candidate velocities (:mod:`agents.fan_actions`);
+* ``planner_costs`` (optional, fan actions only): the observation also holds the MPC's terms for
+  every candidate (:mod:`agents.planner_costs`), read by :mod:`agents.scored_fan`.
 
 The ``none`` ablation keeps the same keys and scales minus the two forecast summaries.
 """
@@ -29,6 +31,7 @@ from gymnasium import spaces
 from gymnasium.wrappers import FilterObservation
 
 from agents.fan_actions import ACTION_MODES, FanActions
+from agents.planner_costs import CHOICE_KEY, COSTS_KEY, PlannerCosts
 from agents.residual import HINT_KEY, PlannerResidual
 from crowdenv.ids import ENV_IDS
 
@@ -61,17 +64,22 @@ def scene_of(env_id: str) -> str:
     return SCENES[bare]
 
 
-def pipeline_for(predictor: str, residual: bool = False, actions: str = "continuous") -> dict[str, Any]:
+def pipeline_for(
+    predictor: str, residual: bool = False, actions: str = "continuous", planner_costs: bool = False
+) -> dict[str, Any]:
     """The default observation pipeline for a PPO policy using forecasts from ``predictor``;
     ``residual``: the policy corrects the MPC's action (:mod:`agents.residual`), which plans on
     the forecast clouds, or on the observed velocities for ``none``; ``actions``: ``continuous``
-    velocities or ``fan`` indices (:mod:`agents.fan_actions`)."""
+    velocities or ``fan`` indices (:mod:`agents.fan_actions`); ``planner_costs``: the same MPC's
+    terms for every fan candidate join the observation (:mod:`agents.planner_costs`)."""
     if predictor not in PREDICTORS:
         raise ValueError(f"predictor: expected one of {PREDICTORS}, got {predictor!r}")
-    _check_actions(actions, residual)
+    _check_actions(actions, residual, planner_costs)
     keys = list(BASE_KEYS)
     if residual:
         keys.append(HINT_KEY)
+    if planner_costs:
+        keys += [COSTS_KEY, CHOICE_KEY]
     scales: dict[str, Any] = {"robot": list(ROBOT_SCALE), "pedestrians": list(PEDESTRIAN_SCALE)}
     pred: dict[str, Any] = {"type": predictor}
     if predictor != "none":
@@ -80,19 +88,25 @@ def pipeline_for(predictor: str, residual: bool = False, actions: str = "continu
         scales["prediction_mean"] = POSITION_SCALE
         scales["prediction_cov"] = COVARIANCE_SCALE
     out: dict[str, Any] = {"predictor": pred, "keys": keys, "scales": scales}
+    source = "velocity" if predictor == "none" else "samples"  # what the MPC plans on
     if residual:
-        out["residual"] = "velocity" if predictor == "none" else "samples"
+        out["residual"] = source
+    if planner_costs:
+        out["planner_costs"] = source
     if actions != "continuous":
         out["actions"] = actions
     return out
 
 
-def _check_actions(actions: str, residual: bool) -> None:
+def _check_actions(actions: str, residual: bool, planner_costs: bool = False) -> None:
     if actions not in ACTION_MODES:
         raise ValueError(f"actions: expected one of {ACTION_MODES}, got {actions!r}")
     if actions == "fan" and residual:
         raise ValueError("actions 'fan' and a residual policy exclude each other: a fan index "
                          "is a whole action, not a correction of the planner's")
+    if planner_costs and actions != "fan":
+        raise ValueError(f"planner_costs: needs actions 'fan' (one cost row per fan candidate), "
+                         f"got actions {actions!r}")
 
 
 class ScaleObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
@@ -145,12 +159,15 @@ def env_overrides(
 
 def wrap_pipeline(env: gym.Env, pipeline: Mapping[str, Any]) -> gym.Env:
     """Apply the pipeline's planner residual (``residual``: a :class:`agents.residual.PlannerResidual`
-    source, absent or ``None`` for a plain policy), action mode (``actions``), key filter and
+    source, absent or ``None`` for a plain policy), planner terms (``planner_costs``: a
+    :class:`agents.planner_costs.PlannerCosts` source), action mode (``actions``), key filter and
     scaling to a made env."""
     actions = pipeline.get("actions", "continuous")
-    _check_actions(actions, bool(pipeline.get("residual")))
+    _check_actions(actions, bool(pipeline.get("residual")), bool(pipeline.get("planner_costs")))
     if pipeline.get("residual"):
         env = PlannerResidual(env, pipeline["residual"])
+    if pipeline.get("planner_costs"):
+        env = PlannerCosts(env, pipeline["planner_costs"])
     if actions == "fan":
         env = FanActions(env)
     env = FilterObservation(env, list(pipeline["keys"]))

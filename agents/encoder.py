@@ -19,10 +19,13 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+from agents.planner_costs import CHOICE_KEY
 from agents.residual import HINT_KEY
 
 #: observation keys read per pedestrian slot, in order; the forecast ones only when present
 SLOT_KEYS = ("pedestrians", "prediction_mean", "prediction_cov")
+#: planner entries joined with the robot features when present (agents.residual, agents.planner_costs)
+ROBOT_SIDE_KEYS = (HINT_KEY, CHOICE_KEY)
 
 
 class PedestrianEncoder(BaseFeaturesExtractor):
@@ -44,10 +47,8 @@ class PedestrianEncoder(BaseFeaturesExtractor):
             if n % k:
                 raise ValueError(f"PedestrianEncoder: {key!r} has {n} entries, not a multiple of K = {k}")
             sizes.append(n // k)
-        self.hint = HINT_KEY in space  # agents.residual: joined with the robot features
-        robot_size = int(space["robot"].shape[0])
-        if self.hint:
-            robot_size += int(space[HINT_KEY].shape[0])
+        self.robot_keys = ("robot", *(key for key in ROBOT_SIDE_KEYS if key in space))
+        robot_size = sum(int(space[key].shape[0]) for key in self.robot_keys)
         self.slot_net = nn.Sequential(
             nn.Linear(sum(sizes), width), nn.ReLU(), nn.Linear(width, width), nn.ReLU()
         )
@@ -58,9 +59,7 @@ class PedestrianEncoder(BaseFeaturesExtractor):
         self.scale = 1.0 / math.sqrt(width)
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
-        robot = observations["robot"]
-        if self.hint:
-            robot = torch.cat([robot, observations[HINT_KEY]], dim=1)
+        robot = torch.cat([observations[key] for key in self.robot_keys], dim=1)
         b = robot.shape[0]
         slots = torch.cat([observations[key].reshape(b, self.k, -1) for key in self.slot_keys], dim=2)
         mask = observations["pedestrian_mask"].reshape(b, self.k) > 0.5  # (B, K)

@@ -138,6 +138,8 @@ def policy_label(spec: str) -> str:
         label += ", residual"
     if cfg["pipeline"].get("actions", "continuous") != "continuous":
         label += f", {cfg['pipeline']['actions']} actions"
+    if cfg["pipeline"].get("planner_costs"):
+        label += " scored by the MPC's terms"
     if cfg.get("pretrain") or cfg.get("init_from"):
         label += ", BC"  # warm-started by behaviour cloning (agents/imitation.py)
         expert = (cfg.get("pretrain") or {}).get("expert", "mpc")

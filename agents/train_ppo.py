@@ -54,7 +54,7 @@ HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
 EVAL_SEED = 1_000_000  # evaluation-callback episode seeds (disjoint from evaluate.py's 0..N-1)
 # keys of the hyperparameter file that are not PPO constructor arguments
 RUN_KEYS = ("n_timesteps", "n_envs", "policy", "eval_freq", "n_eval_episodes", "pretrain", "critic_warmup",
-            "residual", "residual_log_std", "actions")
+            "residual", "residual_log_std", "actions", "planner_costs", "scored_fan")
 #: ``policy_kwargs.features_extractor`` names -> SB3 features extractor classes
 FEATURES_EXTRACTORS = {"pedestrian_encoder": "agents.encoder:PedestrianEncoder", "flatten": None}
 
@@ -201,6 +201,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--actions", choices=("auto", *ACTION_MODES), default="auto",
                     help="'continuous' velocities, or 'fan': one of the MPC's candidate velocities "
                     "(agents/fan_actions.py; cloned by classification); auto: ppo.yml's actions")
+    ap.add_argument("--planner-costs", choices=("auto", "on", "off"), default="auto",
+                    help="with fan actions: the observation holds the MPC's terms for every candidate "
+                    "(agents/planner_costs.py) and the policy scores the candidates from them, starting "
+                    "as the MPC (agents/scored_fan.py); auto: ppo.yml's planner_costs")
     ap.add_argument("--init-from", type=Path, default=None,
                     help="start from this model's policy (e.g. another run's pretrained_model.zip) "
                     "instead of a warm start")
@@ -251,7 +255,9 @@ def main(argv: list[str] | None = None) -> Path:
 
     residual = args.residual == "on" or (args.residual == "auto" and bool(hp.get("residual", False)))
     actions = str(hp.get("actions", "continuous")) if args.actions == "auto" else args.actions
-    pipeline = pipeline_for(args.predictor, residual=residual, actions=actions)
+    planner_costs = args.planner_costs == "on" or (
+        args.planner_costs == "auto" and bool(hp.get("planner_costs", False)))
+    pipeline = pipeline_for(args.predictor, residual=residual, actions=actions, planner_costs=planner_costs)
     memo = args.memo_forecasts == "on" or (
         args.memo_forecasts == "auto" and args.predictor == "social_implicit"
     )
@@ -261,8 +267,8 @@ def main(argv: list[str] | None = None) -> Path:
     ppo_kwargs = {k: v for k, v in hp.items() if k not in RUN_KEYS}
     pretrain_cfg = None if args.init_from is not None else pretrain_config(hp, args)
     env_set = parse_env_set(args.env_set)
-    # a residual policy starts as the planner (its corrections start near 0): warm without a warm start
-    warm = pretrain_cfg is not None or args.init_from is not None or residual
+    # residual and planner-scored policies start as the planner: warm without a warm start
+    warm = pretrain_cfg is not None or args.init_from is not None or residual or planner_costs
     critic_warmup = int(args.critic_warmup if args.critic_warmup is not None
                         else hp.get("critic_warmup", 0)) if warm else 0
     config = {
@@ -275,7 +281,7 @@ def main(argv: list[str] | None = None) -> Path:
         "eval_freq": eval_freq,
         "n_eval_episodes": eval_episodes,
         "eval_seed": EVAL_SEED,
-        "policy": hp["policy"],
+        "policy": "agents.scored_fan:PlannerScoredFanPolicy" if planner_costs else hp["policy"],
         "hyperparams": ppo_kwargs,
         "pretrain": dataclasses.asdict(pretrain_cfg) if pretrain_cfg else None,
         # the clouds an mpc expert of a policy without forecasts planned on (expert_pipeline)
@@ -311,10 +317,15 @@ def main(argv: list[str] | None = None) -> Path:
            for _ in range(n_envs)]
     vec = SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
     vec = VecMonitor(vec)
-    model = PPO(
-        hp["policy"], vec, seed=args.seed, verbose=0, device="cpu",
-        **resolve_policy_kwargs(resolve_schedules(ppo_kwargs)),
-    )
+    policy: Any = hp["policy"]
+    if planner_costs:
+        from agents.scored_fan import PlannerScoredFanPolicy
+
+        policy = PlannerScoredFanPolicy
+    ppo_args = resolve_policy_kwargs(resolve_schedules(ppo_kwargs))
+    if planner_costs:  # the scoring head's settings (agents/scored_fan.py)
+        ppo_args["policy_kwargs"].update(hp.get("scored_fan") or {})
+    model = PPO(policy, vec, seed=args.seed, verbose=0, device="cpu", **ppo_args)
     rerun_path = out / "curves.rrd" if args.rerun else None
     callback = EvalOnWindows(
         make_env(env_id, pipeline, "eval", memo, bundled, **env_set),

@@ -96,7 +96,8 @@ def test_encoder_without_forecasts_reads_no_forecast_input() -> None:
     assert without.slot_keys == ("pedestrians",)
     assert with_f.features_dim == without.features_dim
     hinted = PedestrianEncoder(_space(True, hint=True))
-    assert hinted.hint and hinted.robot_net[0].in_features == 8
+    assert hinted.robot_keys == ("robot", HINT_KEY) and hinted.robot_net[0].in_features == 8
+    assert with_f.robot_keys == ("robot",)
 
 
 def test_encoder_names_a_missing_key() -> None:

@@ -36,6 +36,11 @@ default:
   residual: false         # true: the policy corrects the MPC's action (agents/residual.py)
   residual_log_std: -1.5  # residual policies without a warm start: initial log std of the correction
   actions: continuous     # or fan: one of the MPC's candidate velocities (agents/fan_actions.py)
+  planner_costs: false    # fan only: the policy scores the candidates from the MPC's terms
+                          # (agents/planner_costs.py, agents/scored_fan.py), starting as the MPC
+  scored_fan:             # its policy's settings (defaults: agents/scored_fan.py)
+    init_weights: {progress: -4.0, risk: -32.0, feasible: 12.0, chosen: 3.0, fallback: 40.0}
+    weight_scale: 20.0
   eval_freq: 20000        # env steps (all envs together) between evaluations
   n_eval_episodes: 50     # on the evaluation windows, fixed seeds
 # Per env id: every scene runs the defaults (no per-scene tuning was done; an entry here would

@@ -119,6 +119,7 @@ class MpcPlanner:
         self.dt = dt  # [s] between forecast steps
         self.velocities, self.paths, self.second = candidate_paths(params, max_speed, dt)
         self.last_scores: dict[str, np.ndarray] = {}
+        self.last_choice = 0  #: index into ``velocities`` of the last plan
 
     def progress(self, goal: np.ndarray) -> np.ndarray:
         """(C,) closest approach to ``goal`` within the progress horizon on the candidate's first
@@ -162,6 +163,7 @@ class MpcPlanner:
             best = int(np.lexsort((score, -np.round(time_to_contact, 6)))[0])
         self.last_scores = {"progress": progress, "risk": risk, "chance": chance, "score": score,
                             "time_to_contact": time_to_contact}
+        self.last_choice = best
         return self.velocities[best].copy()
 
 

@@ -1,0 +1,221 @@
+"""Planner-scored fan policies: the MPC's per-candidate terms in the observation
+(agents/planner_costs.py) and a categorical policy that starts as the MPC (agents/scored_fan.py)."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from agents.common import make_env, pipeline_for
+from agents.fan_actions import fan_actions
+from agents.planner_costs import CHOICE_KEY, COST_FEATURES, COSTS_KEY, PlannerCosts, cost_features
+from agents.planners.mpc import MpcParams, MpcPlanner
+from agents.scored_fan import INIT_WEIGHTS, PlannerScoredFanPolicy
+
+CHOSEN = COST_FEATURES.index("chosen")
+
+
+def test_cost_features_of_a_known_encounter() -> None:
+    """One pedestrian standing 1 m straight ahead of the robot: candidates into it carry risk and
+    chance and are infeasible, the goal-ward ones make progress, and "chosen" marks the plan."""
+    p = MpcParams()
+    planner = MpcPlanner(p, robot_radius=0.3, pedestrian_radius=0.3, max_speed=1.0)
+    knots = np.broadcast_to(np.array([1.0, 0.0]), (1, p.horizon_steps + 1, 4, 2)).copy()
+    v = planner.plan(np.array([5.0, 0.0]), knots, np.ones((1, p.horizon_steps + 1), dtype=bool))
+    x = cost_features(planner.last_scores, planner.last_choice, p.chance_threshold,
+                      p.horizon_steps * planner.dt)
+    fan = fan_actions()
+    assert x.shape == (len(fan), len(COST_FEATURES)) and x.dtype == np.float32
+    assert np.all(np.abs(x) <= 1.0)
+    assert x[:, CHOSEN].sum() == 1.0 and int(np.argmax(x[:, CHOSEN])) == planner.last_choice
+    np.testing.assert_allclose(fan[planner.last_choice], v, atol=1e-6)
+    # full speed at the pedestrian: the best progress (-1: 1 m closer to the goal in 1 s) and a
+    # contact when the gap is down to 0.3 + 0.3 + 0.1 m, at 0.3 s
+    straight = int(np.argmax(fan[:, 0]))
+    progress, risk, chance, feasible, ttc = (x[straight, COST_FEATURES.index(k)] for k in
+                                             ("progress", "risk", "chance", "feasible", "time_to_contact"))
+    assert progress == pytest.approx(-1.0, abs=1e-6) and chance == 1.0 and feasible == 0.0
+    assert risk == pytest.approx(math.exp(-0.3 / p.risk_tau), rel=1e-3)
+    assert ttc == pytest.approx(0.3 / (p.horizon_steps * planner.dt), rel=1e-3)
+    assert x[0, COST_FEATURES.index("progress")] == 0.0  # standing still: no progress, no contact
+    assert x[0, COST_FEATURES.index("risk")] == 0.0 and x[0, COST_FEATURES.index("feasible")] == 1.0
+    assert x[planner.last_choice, COST_FEATURES.index("feasible")] == 1.0
+
+
+def test_planner_costs_need_fan_actions() -> None:
+    with pytest.raises(ValueError, match="planner_costs: needs actions 'fan'"):
+        pipeline_for("social_implicit", planner_costs=True)
+    pl = pipeline_for("none", actions="fan", planner_costs=True)
+    assert pl["planner_costs"] == "velocity" and COSTS_KEY in pl["keys"] and CHOICE_KEY in pl["keys"]
+    assert pipeline_for("social_implicit", actions="fan", planner_costs=True)["planner_costs"] == "samples"
+    assert "planner_costs" not in pipeline_for("none", actions="fan")  # stored pipelines unchanged
+
+
+@pytest.mark.usefixtures("real_data")
+def test_planner_costs_env_passes_the_checkers_and_marks_the_mpc_action() -> None:
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    from agents.planners import MpcPolicy
+
+    env = make_env("CrowdNav-ETH-v0", pipeline_for("constant_velocity", actions="fan", planner_costs=True),
+                   "train")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*different from the unwrapped version")
+        check_env(env, skip_render_check=True)
+        sb3_check_env(env, warn=True)
+    # the "chosen" row is what the MPC does on the same (unscaled) observation
+    raw = gym.make("CrowdNav-ETH-v0", config={"predictor": {"type": "constant_velocity"}, "window": "train"})
+    mpc = MpcPolicy(raw.unwrapped.cfg, source="samples")
+    obs, _ = env.reset(seed=4)
+    raw_obs, _ = raw.reset(seed=4)
+    for _ in range(15):
+        assert env.observation_space.contains(obs)
+        x = obs[COSTS_KEY].reshape(-1, len(COST_FEATURES))
+        choice = int(np.argmax(x[:, CHOSEN]))
+        np.testing.assert_allclose(fan_actions()[choice], mpc.act(raw_obs), atol=1e-6)
+        np.testing.assert_array_equal(obs[CHOICE_KEY], x[choice])
+        obs, _, term, trunc, _ = env.step(choice)
+        raw_obs, _, raw_term, raw_trunc, _ = raw.step(fan_actions()[choice])
+        assert (term, trunc) == (raw_term, raw_trunc)
+        if term or trunc:
+            break
+    bare = gym.make("CrowdNav-ETH-v0", config={"predictor": {"type": "none"}})
+    with pytest.raises(ValueError, match="needs forecast clouds"):
+        PlannerCosts(bare, "samples")
+    with pytest.raises(ValueError, match="source"):
+        PlannerCosts(bare, "oracle")
+
+
+def _policy(space: gym.spaces.Dict, action_space: gym.spaces.Space) -> PlannerScoredFanPolicy:
+    from agents.encoder import PedestrianEncoder
+
+    return PlannerScoredFanPolicy(space, action_space, lambda _: 3e-4, net_arch=[32, 32],
+                                  features_extractor_class=PedestrianEncoder, share_features_extractor=False)
+
+
+def _space(n_candidates: int = 97) -> gym.spaces.Dict:
+    box = gym.spaces.Box
+    return gym.spaces.Dict({
+        "robot": box(-10, 10, (6,), np.float32), "pedestrians": box(-10, 10, (10,), np.float32),
+        "pedestrian_mask": box(0, 1, (2,), np.float32),
+        COSTS_KEY: box(-1, 1, (n_candidates * len(COST_FEATURES),), np.float32),
+        CHOICE_KEY: box(-1, 1, (len(COST_FEATURES),), np.float32),
+    })
+
+
+def _costs(progress: np.ndarray, choices: np.ndarray) -> torch.Tensor:
+    """(B, C * F) cost rows: every candidate allowed and without risk, the given progress, the
+    given MPC picks."""
+    b, c = progress.shape
+    x = np.zeros((b, c, len(COST_FEATURES)), dtype=np.float32)
+    x[..., COST_FEATURES.index("progress")] = progress
+    x[..., COST_FEATURES.index("feasible")] = 1.0
+    x[np.arange(b), choices, CHOSEN] = 1.0
+    return torch.as_tensor(x.reshape(b, -1))
+
+
+def test_untrained_scored_policy_is_the_mpc() -> None:
+    """Known answers: before training the policy's logits are the MPC's score in INIT_WEIGHTS
+    (up to the near-zero initial bias), so its most likely candidate is the MPC's pick, taken with
+    probability e^3 / (e^3 + 96) when all candidates score alike; gradients reach the new
+    weights, which the optimizer holds."""
+    torch.manual_seed(0)
+    space = _space()
+    policy = _policy(space, gym.spaces.Discrete(97))
+    # the picked candidate's terms join the robot features of both encoders
+    for encoder in (policy.pi_features_extractor, policy.vf_features_extractor):
+        assert encoder.robot_keys == ("robot", CHOICE_KEY)
+        assert encoder.robot_net[0].in_features == 6 + len(COST_FEATURES)
+    rng = np.random.default_rng(0)
+    obs = {k: torch.as_tensor(np.stack([s.sample() for _ in range(8)])) for k, s in space.spaces.items()}
+    choices = rng.integers(0, 97, size=8)
+    obs[COSTS_KEY] = _costs(np.zeros((8, 97)), choices)
+    probs = policy.get_distribution(obs).distribution.probs
+    np.testing.assert_array_equal(probs.argmax(1).numpy(), choices)
+    chosen = math.exp(INIT_WEIGHTS["chosen"])
+    np.testing.assert_allclose(probs[torch.arange(8), torch.as_tensor(choices)].detach().numpy(),
+                               chosen / (chosen + 96), atol=0.01)
+    # the MPC's pick is its best progress: the policy agrees, and ranks the others by progress
+    # (up to the initial bias of order 0.01 logits)
+    progress = -rng.uniform(0.0, 1.0, size=(8, 97))
+    best = progress.argmin(1)
+    obs[COSTS_KEY] = _costs(progress, best)
+    probs = policy.get_distribution(obs).distribution.probs.detach().numpy()
+    np.testing.assert_array_equal(probs.argmax(1), best)
+    for p_row, g_row in zip(probs, progress, strict=True):
+        rank_p, rank_g = np.argsort(np.argsort(-p_row)), np.argsort(np.argsort(g_row))
+        assert np.corrcoef(rank_p, rank_g)[0, 1] > 0.99
+    actions, values, log_prob = policy(obs, deterministic=True)
+    np.testing.assert_array_equal(actions.numpy(), best)
+    v, lp, entropy = policy.evaluate_actions(obs, actions)
+    torch.testing.assert_close(lp, log_prob)
+    (-lp.mean()).backward()
+    assert policy.cost_weights.grad is not None and policy.weight_net.weight.grad is not None
+    held = {id(p) for group in policy.optimizer.param_groups for p in group["params"]}
+    assert id(policy.cost_weights) in held and id(policy.weight_net.weight) in held
+    # stored divided by weight_scale, restored by SB3's save/load through the constructor
+    stored = policy.cost_weights[CHOSEN].detach().item()
+    assert policy.weight_scale * stored == pytest.approx(INIT_WEIGHTS["chosen"])
+    kwargs = policy._get_constructor_parameters()
+    assert kwargs["init_weights"] == INIT_WEIGHTS and kwargs["weight_scale"] == policy.weight_scale
+
+
+def test_scored_policy_refuses_what_it_cannot_score() -> None:
+    with pytest.raises(ValueError, match="Discrete"):
+        _policy(_space(), gym.spaces.Box(-1, 1, (2,), np.float32))
+    with pytest.raises(ValueError, match="candidates"):
+        _policy(_space(96), gym.spaces.Discrete(97))
+    space = _space()
+    with pytest.raises(ValueError, match="unknown terms"):
+        PlannerScoredFanPolicy(space, gym.spaces.Discrete(97), lambda _: 3e-4, init_weights={"speed": 1.0})
+    with pytest.raises(ValueError, match="weight_scale"):
+        PlannerScoredFanPolicy(space, gym.spaces.Discrete(97), lambda _: 3e-4, weight_scale=0.0)
+    del space.spaces[COSTS_KEY]
+    with pytest.raises(KeyError, match=COSTS_KEY):
+        _policy(space, gym.spaces.Discrete(97))
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
+def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path) -> None:  # noqa: ANN001
+    """``--actions fan --planner-costs on`` end to end: no warm start needed, the run starts as
+    the MPC, the shipped folder rebuilds the pipeline in ``evaluate.py`` and, untrained (0 PPO
+    updates), drives exactly the episodes of ``mpc:none``."""
+    from agents import train_ppo
+    from agents.common import load_yaml
+    from agents.evaluate import episode_results, policy_label
+    from agents.ship import ship
+
+    run = train_ppo.main(["--timesteps", "256", "--n-envs", "1", "--predictor", "none", "--actions", "fan",
+                          "--planner-costs", "on", "--pretrain", "none", "--critic-warmup", "1",
+                          "--eval-freq", "256", "--eval-episodes", "1", "--out", str(tmp_path / "run"),
+                          "--no-progress", "--hyperparams", str(_hyperparams(tmp_path))])
+    cfg = load_yaml(run / "config.yml")
+    assert cfg["pipeline"]["planner_costs"] == "velocity" and cfg["policy"].endswith("PlannerScoredFanPolicy")
+    assert cfg["critic_warmup"] == 1  # the actor stayed frozen: the policy is still the MPC
+    folder = ship(run, "final", name="eth_none_scored", root=tmp_path)
+    assert policy_label(str(folder)).startswith("PPO (none, seed 0, fan actions scored by the MPC's terms")
+    ours = episode_results(str(folder), "eth", [0, 1])
+    mpc = episode_results("mpc:none", "eth", [0, 1])
+    for a, b in zip(ours, mpc, strict=True):
+        assert (a["success"], a["collision"], a["steps"]) == (b["success"], b["collision"], b["steps"])
+
+
+def _hyperparams(tmp_path) -> str:  # noqa: ANN001
+    """ppo.yml with rollouts of 256 steps, so that 256 steps are one (frozen) rollout."""
+    from agents.common import load_yaml, save_yaml
+    from agents.train_ppo import HYPERPARAMS
+
+    table = load_yaml(HYPERPARAMS)
+    table["default"].update(n_steps=256, batch_size=64)
+    path = tmp_path / "ppo.yml"
+    save_yaml(table, path)
+    return path
