@@ -29,7 +29,6 @@ CHOICE_KEY = "planner_choice"  #: the picked candidate's terms, (F,)
 #: 1 for the candidate the MPC picked, 1 for it when no candidate was allowed (the MPC's fallback:
 #: the latest expected contact)
 COST_FEATURES = ("progress", "risk", "chance", "feasible", "time_to_contact", "chosen", "fallback")
-SOURCES = ("samples", "velocity")
 
 
 def cost_features(scores: dict[str, np.ndarray], choice: int, chance_threshold: float,
@@ -53,13 +52,9 @@ class PlannerCosts(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: gym.Env, source: Literal["samples", "velocity"]) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, source=source)
         gym.ObservationWrapper.__init__(self, env)
-        from agents.planners import MpcPolicy
+        from agents.planners import observation_mpc
 
-        if source not in SOURCES:
-            raise ValueError(f"planner_costs source: expected one of {SOURCES}, got {source!r}")
-        if source == "samples" and env.unwrapped.cfg.predictor.type == "none":
-            raise ValueError("planner_costs source 'samples' needs forecast clouds: the predictor is 'none'")
-        self._policy = MpcPolicy(env.unwrapped.cfg, source=source)
+        self._policy = observation_mpc(env, source, "planner_costs")
         planner = self._policy.planner
         self._threshold = planner.params.chance_threshold
         self._horizon = planner.params.horizon_steps * planner.dt  # [s]

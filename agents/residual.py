@@ -20,7 +20,6 @@ from gymnasium import spaces
 HINT_KEY = "planner_action"  #: the observation entry of the planner's proposal
 #: a correction of 1 moves each component by 2: any planner action can be turned into any other
 RESIDUAL_SCALE = 2.0
-SOURCES = ("samples", "velocity")
 
 
 class PlannerResidual(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -29,13 +28,9 @@ class PlannerResidual(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: gym.Env, source: Literal["samples", "velocity"]) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, source=source)
         gym.Wrapper.__init__(self, env)
-        from agents.planners import MpcPolicy
+        from agents.planners import observation_mpc
 
-        if source not in SOURCES:
-            raise ValueError(f"residual source: expected one of {SOURCES}, got {source!r}")
-        if source == "samples" and env.unwrapped.cfg.predictor.type == "none":
-            raise ValueError("residual source 'samples' needs forecast clouds: the predictor is 'none'")
-        self._planner = MpcPolicy(env.unwrapped.cfg, source=source)
+        self._planner = observation_mpc(env, source, "residual")
         assert isinstance(env.observation_space, spaces.Dict)
         entries = dict(env.observation_space.spaces)
         entries[HINT_KEY] = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)

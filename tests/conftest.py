@@ -24,3 +24,24 @@ def real_data() -> None:
         if _in_ci():
             pytest.fail(f"CI=true but the real data are missing: {err}")
         pytest.skip(f"real data not available: {err}")
+
+
+def _check_wrapped_env(env: object) -> None:
+    """Gymnasium's and SB3's env checkers with warnings as errors, on an env under wrappers
+    (gymnasium's remark that the checked env is a wrapper is no failure)."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*different from the unwrapped version")
+        check_env(env, skip_render_check=True)
+        sb3_check_env(env, warn=True)
+
+
+@pytest.fixture
+def check_wrapped_env():  # noqa: ANN201
+    """:func:`_check_wrapped_env`, for tests of the agents' wrapper pipelines."""
+    return _check_wrapped_env

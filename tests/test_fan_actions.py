@@ -51,19 +51,10 @@ def test_fan_and_residual_exclude_each_other() -> None:
 
 
 @pytest.mark.usefixtures("real_data")
-def test_fan_env_executes_the_candidate_and_passes_the_checkers() -> None:
-    import warnings
-
-    from gymnasium.utils.env_checker import check_env
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
+def test_fan_env_executes_the_candidate_and_passes_the_checkers(check_wrapped_env) -> None:  # noqa: ANN001
     env = make_env("CrowdNav-ETH-v0", pipeline_for("none", actions="fan"), "train")
     assert env.action_space == gym.spaces.Discrete(len(fan_actions()))
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        warnings.filterwarnings("ignore", message=".*different from the unwrapped version")
-        check_env(env, skip_render_check=True)
-        sb3_check_env(env, warn=True)
+    check_wrapped_env(env)
     # index i drives exactly like the continuous action fan[i]
     raw = gym.make("CrowdNav-ETH-v0", config={"predictor": {"type": "none"}, "window": "train"})
     env.reset(seed=3)

@@ -56,21 +56,12 @@ def test_planner_costs_need_fan_actions() -> None:
 
 
 @pytest.mark.usefixtures("real_data")
-def test_planner_costs_env_passes_the_checkers_and_marks_the_mpc_action() -> None:
-    import warnings
-
-    from gymnasium.utils.env_checker import check_env
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
+def test_planner_costs_env_passes_the_checkers_and_marks_the_mpc_action(check_wrapped_env) -> None:  # noqa: ANN001
     from agents.planners import MpcPolicy
 
     env = make_env("CrowdNav-ETH-v0", pipeline_for("constant_velocity", actions="fan", planner_costs=True),
                    "train")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        warnings.filterwarnings("ignore", message=".*different from the unwrapped version")
-        check_env(env, skip_render_check=True)
-        sb3_check_env(env, warn=True)
+    check_wrapped_env(env)
     # the "chosen" row is what the MPC does on the same (unscaled) observation
     raw = gym.make("CrowdNav-ETH-v0", config={"predictor": {"type": "constant_velocity"}, "window": "train"})
     mpc = MpcPolicy(raw.unwrapped.cfg, source="samples")

@@ -180,19 +180,9 @@ def test_residual_with_zero_corrections_is_the_planner() -> None:
 
 
 @pytest.mark.usefixtures("real_data")
-def test_residual_env_passes_the_checkers() -> None:
-    import warnings
-
-    from gymnasium.utils.env_checker import check_env
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
+def test_residual_env_passes_the_checkers(check_wrapped_env) -> None:  # noqa: ANN001
     env = make_env("CrowdNav-ETH-v0", pipeline_for("none", residual=True), "train")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        # the wrapper is what is checked here; gymnasium's remark that it is one is no failure
-        warnings.filterwarnings("ignore", message=".*different from the unwrapped version")
-        check_env(env, skip_render_check=True)
-        sb3_check_env(env, warn=True)
+    check_wrapped_env(env)
 
 
 @pytest.mark.usefixtures("real_data")

@@ -201,6 +201,20 @@ def observation_knots(
     return knots, np.ones(knots.shape[:2], dtype=bool)
 
 
+SOURCES = ("samples", "velocity")  #: what an :class:`MpcPolicy` plans on
+
+
+def observation_mpc(env: Any, source: str, option: str) -> MpcPolicy:
+    """The :class:`MpcPolicy` a wrapper of ``env`` runs on its observations (``source``:
+    :data:`SOURCES`); ``option`` names the wrapper's setting in the errors."""
+    if source not in SOURCES:
+        raise ValueError(f"{option} source: expected one of {SOURCES}, got {source!r}")
+    cfg = env.unwrapped.cfg
+    if source == "samples" and cfg.predictor.type == "none":
+        raise ValueError(f"{option} source 'samples' needs forecast clouds: the predictor is 'none'")
+    return MpcPolicy(cfg, source=source)  # type: ignore[arg-type]  # checked above
+
+
 class MpcPolicy:
     """SB3-style policy: ``predict(obs) -> (action, None)`` with :class:`MpcPlanner` on the
     observation's forecast clouds (``source="samples"``) or extrapolated velocities."""
