@@ -10,9 +10,8 @@ observation (:mod:`agents.planner_costs`), the logit of candidate c is
 * w: learned weights shared by all candidates, ``init_weights`` at the start (per term name;
   default :data:`INIT_WEIGHTS`): the MPC's own score, -4 x (progress + 8 x risk), plus 12 for an
   allowed chance of contact, 3 for the MPC's pick and 40 for its fallback pick. So the untrained
-  deterministic policy is the MPC (its most likely action is the MPC's pick), and sampling takes
-  that pick with probability 0.74 on average on ETH's training windows, the rest mostly going to
-  candidates the MPC scores nearly as well;
+  deterministic policy is the MPC (its most likely action is the MPC's pick), and sampling
+  explores mostly among the candidates the MPC scores nearly as well;
 * u(s): a scene-dependent correction of those weights and b(s) a per-candidate bias, both read
   from the actor's latent features of the pedestrian encoder (:mod:`agents.encoder`) and
   initialised near 0. PPO can thus learn when to weigh risk against progress differently.
