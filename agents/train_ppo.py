@@ -204,7 +204,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--planner-costs", choices=("auto", "on", "off"), default="auto",
                     help="with fan actions: the observation holds the MPC's terms for every candidate "
                     "(agents/planner_costs.py) and the policy scores the candidates from them, starting "
-                    "as the MPC (agents/scored_fan.py); auto: ppo.yml's planner_costs")
+                    "as the MPC (agents/scored_fan.py), so --pretrain auto means none; auto: ppo.yml's "
+                    "planner_costs")
     ap.add_argument("--init-from", type=Path, default=None,
                     help="start from this model's policy (e.g. another run's pretrained_model.zip) "
                     "instead of a warm start")
@@ -265,7 +266,9 @@ def main(argv: list[str] | None = None) -> Path:
     env_config = _plain(probe.unwrapped.cfg)
     probe.close()
     ppo_kwargs = {k: v for k, v in hp.items() if k not in RUN_KEYS}
-    pretrain_cfg = None if args.init_from is not None else pretrain_config(hp, args)
+    # a planner-scored policy starts as its planner: no warm start unless asked for (--pretrain bc)
+    skip_pretrain = args.init_from is not None or (planner_costs and args.pretrain == "auto")
+    pretrain_cfg = None if skip_pretrain else pretrain_config(hp, args)
     env_set = parse_env_set(args.env_set)
     # residual and planner-scored policies start as the planner: warm without a warm start
     warm = pretrain_cfg is not None or args.init_from is not None or residual or planner_costs

@@ -177,7 +177,7 @@ def test_scored_policy_refuses_what_it_cannot_score() -> None:
 @pytest.mark.slow
 @pytest.mark.usefixtures("real_data")
 def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path) -> None:  # noqa: ANN001
-    """``--actions fan --planner-costs on`` end to end: no warm start needed, the run starts as
+    """``--actions fan --planner-costs on`` end to end: no warm start by default, the run starts as
     the MPC, the shipped folder rebuilds the pipeline in ``evaluate.py`` and, untrained (0 PPO
     updates), drives exactly the episodes of ``mpc:none``."""
     from agents import train_ppo
@@ -186,11 +186,12 @@ def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path) -> None: 
     from agents.ship import ship
 
     run = train_ppo.main(["--timesteps", "256", "--n-envs", "1", "--predictor", "none", "--actions", "fan",
-                          "--planner-costs", "on", "--pretrain", "none", "--critic-warmup", "1",
+                          "--planner-costs", "on", "--critic-warmup", "1",
                           "--eval-freq", "256", "--eval-episodes", "1", "--out", str(tmp_path / "run"),
                           "--no-progress", "--hyperparams", str(_hyperparams(tmp_path))])
     cfg = load_yaml(run / "config.yml")
     assert cfg["pipeline"]["planner_costs"] == "velocity" and cfg["policy"].endswith("PlannerScoredFanPolicy")
+    assert cfg["pretrain"] is None  # --pretrain auto: a scored policy needs no warm start
     assert cfg["critic_warmup"] == 1  # the actor stayed frozen: the policy is still the MPC
     folder = ship(run, "final", name="eth_none_scored", root=tmp_path)
     assert policy_label(str(folder)).startswith("PPO (none, seed 0, fan actions scored by the MPC's terms")
