@@ -57,6 +57,15 @@ RUN_KEYS = ("n_timesteps", "n_envs", "policy", "eval_freq", "n_eval_episodes", "
             "residual", "residual_log_std", "actions", "planner_costs", "scored_fan")
 #: ``policy_kwargs.features_extractor`` names -> SB3 features extractor classes
 FEATURES_EXTRACTORS = {"pedestrian_encoder": "agents.encoder:PedestrianEncoder", "flatten": None}
+SCORED_POLICY = "agents.scored_fan:PlannerScoredFanPolicy"  #: the policy class of ``planner_costs``
+
+
+def _import(target: str) -> Any:
+    """The object named ``"module:attribute"``."""
+    import importlib
+
+    module, attr = target.split(":")
+    return getattr(importlib.import_module(module), attr)
 
 
 def load_hyperparams(env_id: str, path: Path = HYPERPARAMS) -> dict[str, Any]:
@@ -97,10 +106,7 @@ def resolve_policy_kwargs(ppo_kwargs: dict[str, Any]) -> dict[str, Any]:
                              f"{sorted(FEATURES_EXTRACTORS)}, got {name!r}")
         target = FEATURES_EXTRACTORS[name]
         if target is not None:
-            import importlib
-
-            module, attr = target.split(":")
-            kwargs["features_extractor_class"] = getattr(importlib.import_module(module), attr)
+            kwargs["features_extractor_class"] = _import(target)
     out["policy_kwargs"] = kwargs
     return out
 
@@ -284,8 +290,9 @@ def main(argv: list[str] | None = None) -> Path:
         "eval_freq": eval_freq,
         "n_eval_episodes": eval_episodes,
         "eval_seed": EVAL_SEED,
-        "policy": "agents.scored_fan:PlannerScoredFanPolicy" if planner_costs else hp["policy"],
+        "policy": SCORED_POLICY if planner_costs else hp["policy"],
         "hyperparams": ppo_kwargs,
+        "scored_fan": dict(hp.get("scored_fan") or {}) if planner_costs else None,
         "pretrain": dataclasses.asdict(pretrain_cfg) if pretrain_cfg else None,
         # the clouds an mpc expert of a policy without forecasts planned on (expert_pipeline)
         "expert_forecaster_weights": (
@@ -321,13 +328,10 @@ def main(argv: list[str] | None = None) -> Path:
     vec = SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
     vec = VecMonitor(vec)
     policy: Any = hp["policy"]
-    if planner_costs:
-        from agents.scored_fan import PlannerScoredFanPolicy
-
-        policy = PlannerScoredFanPolicy
     ppo_args = resolve_policy_kwargs(resolve_schedules(ppo_kwargs))
-    if planner_costs:  # the scoring head's settings (agents/scored_fan.py)
-        ppo_args["policy_kwargs"].update(hp.get("scored_fan") or {})
+    if planner_costs:  # the scored policy class and its head's settings (agents/scored_fan.py)
+        policy = _import(SCORED_POLICY)
+        ppo_args["policy_kwargs"].update(config["scored_fan"])
     model = PPO(policy, vec, seed=args.seed, verbose=0, device="cpu", **ppo_args)
     rerun_path = out / "curves.rrd" if args.rerun else None
     callback = EvalOnWindows(

@@ -14,7 +14,7 @@ from agents.common import make_env, pipeline_for
 from agents.fan_actions import fan_actions
 from agents.planner_costs import CHOICE_KEY, COST_FEATURES, COSTS_KEY, PlannerCosts, cost_features
 from agents.planners.mpc import MpcParams, MpcPlanner
-from agents.scored_fan import INIT_WEIGHTS, PlannerScoredFanPolicy
+from agents.scored_fan import INIT_WEIGHTS, WEIGHT_SCALE, PlannerScoredFanPolicy
 
 CHOSEN = COST_FEATURES.index("chosen")
 
@@ -192,6 +192,7 @@ def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path) -> None: 
     cfg = load_yaml(run / "config.yml")
     assert cfg["pipeline"]["planner_costs"] == "velocity" and cfg["policy"].endswith("PlannerScoredFanPolicy")
     assert cfg["pretrain"] is None  # --pretrain auto: a scored policy needs no warm start
+    assert cfg["scored_fan"] == {"init_weights": INIT_WEIGHTS, "weight_scale": WEIGHT_SCALE}
     assert cfg["critic_warmup"] == 1  # the actor stayed frozen: the policy is still the MPC
     folder = ship(run, "final", name="eth_none_scored", root=tmp_path)
     assert policy_label(str(folder)).startswith("PPO (none, seed 0, fan actions scored by the MPC's terms")

@@ -26,6 +26,14 @@ hyperparams:
     log_std_init: -0.5
     features_extractor: pedestrian_encoder
     share_features_extractor: false
+scored_fan:
+  init_weights:
+    progress: -4.0
+    risk: -32.0
+    feasible: 12.0
+    chosen: 3.0
+    fallback: 40.0
+  weight_scale: 20.0
 pretrain: null
 expert_forecaster_weights: null
 critic_warmup: 10
