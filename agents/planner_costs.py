@@ -31,12 +31,11 @@ CHOICE_KEY = "planner_choice"  #: the picked candidate's terms, (F,)
 COST_FEATURES = ("progress", "risk", "chance", "feasible", "time_to_contact", "chosen", "fallback")
 
 
-def cost_features(scores: dict[str, np.ndarray], choice: int, chance_threshold: float,
-                  horizon: float) -> np.ndarray:
-    """(C, F) float32 from an :class:`agents.planners.mpc.MpcPlanner`'s ``last_scores``, the index
-    it picked and its ``chance_threshold``; ``horizon`` [s] scales the time to contact."""
+def cost_features(scores: dict[str, np.ndarray], choice: int, horizon: float) -> np.ndarray:
+    """(C, F) float32 from an :class:`agents.planners.mpc.MpcPlanner`'s ``last_scores`` and the
+    index it picked; ``horizon`` [s] (its ``horizon``) scales the time to contact."""
     chance = scores["chance"]
-    feasible = (chance <= chance_threshold).astype(float)
+    feasible = scores["feasible"].astype(float)
     chosen = np.zeros(len(chance))
     chosen[choice] = 1.0
     out = np.stack([
@@ -55,11 +54,7 @@ class PlannerCosts(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         from agents.planners import observation_mpc
 
         self._policy = observation_mpc(env, source, "planner_costs")
-        planner = self._policy.planner
-        self._threshold = planner.params.chance_threshold
-        self._horizon = planner.params.horizon_steps * planner.dt  # [s]
-        self.n_candidates = len(planner.velocities)
-        n = self.n_candidates * len(COST_FEATURES)
+        n = len(self._policy.planner.velocities) * len(COST_FEATURES)
         assert isinstance(env.observation_space, spaces.Dict)
         entries = dict(env.observation_space.spaces)
         entries[COSTS_KEY] = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
@@ -69,5 +64,5 @@ class PlannerCosts(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
         self._policy.act(observation)
         planner = self._policy.planner
-        feats = cost_features(planner.last_scores, planner.last_choice, self._threshold, self._horizon)
+        feats = cost_features(planner.last_scores, planner.last_choice, planner.horizon)
         return {**observation, COSTS_KEY: feats.reshape(-1), CHOICE_KEY: feats[planner.last_choice].copy()}

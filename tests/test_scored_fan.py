@@ -26,8 +26,7 @@ def test_cost_features_of_a_known_encounter() -> None:
     planner = MpcPlanner(p, robot_radius=0.3, pedestrian_radius=0.3, max_speed=1.0)
     knots = np.broadcast_to(np.array([1.0, 0.0]), (1, p.horizon_steps + 1, 4, 2)).copy()
     v = planner.plan(np.array([5.0, 0.0]), knots, np.ones((1, p.horizon_steps + 1), dtype=bool))
-    x = cost_features(planner.last_scores, planner.last_choice, p.chance_threshold,
-                      p.horizon_steps * planner.dt)
+    x = cost_features(planner.last_scores, planner.last_choice, planner.horizon)
     fan = fan_actions()
     assert x.shape == (len(fan), len(COST_FEATURES)) and x.dtype == np.float32
     assert np.all(np.abs(x) <= 1.0)

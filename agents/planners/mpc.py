@@ -120,6 +120,7 @@ class MpcPlanner:
         self.velocities, self.paths, self.second = candidate_paths(params, max_speed, dt)
         self.last_scores: dict[str, np.ndarray] = {}
         self.last_choice = 0  #: index into ``velocities`` of the last plan
+        self.horizon = params.horizon_steps * dt  #: [s] the contacts are checked over
 
     def progress(self, goal: np.ndarray) -> np.ndarray:
         """(C,) closest approach to ``goal`` within the progress horizon on the candidate's first
@@ -137,7 +138,7 @@ class MpcPlanner:
         knots = knots[:, : p.horizon_steps + 1]
         valid = valid[:, : p.horizon_steps + 1]
         progress = self.progress(np.asarray(goal, dtype=np.float64))
-        horizon = p.horizon_steps * self.dt  # [s]
+        horizon = self.horizon
         if knots.shape[0] == 0:
             risk = chance = np.zeros(len(self.velocities))
             time_to_contact = np.full(len(self.velocities), horizon)
@@ -162,7 +163,7 @@ class MpcPlanner:
                 time_to_contact = np.minimum(bare.min(axis=1), horizon).mean(axis=1)
             best = int(np.lexsort((score, -np.round(time_to_contact, 6)))[0])
         self.last_scores = {"progress": progress, "risk": risk, "chance": chance, "score": score,
-                            "time_to_contact": time_to_contact}
+                            "feasible": feasible, "time_to_contact": time_to_contact}
         self.last_choice = best
         return self.velocities[best].copy()
 
