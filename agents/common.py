@@ -65,16 +65,21 @@ def scene_of(env_id: str) -> str:
 
 
 def pipeline_for(
-    predictor: str, residual: bool = False, actions: str = "continuous", planner_costs: bool = False
+    predictor: str, residual: bool = False, actions: str = "continuous", planner_costs: bool = False,
+    planner: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The default observation pipeline for a PPO policy using forecasts from ``predictor``;
     ``residual``: the policy corrects the MPC's action (:mod:`agents.residual`), which plans on
     the forecast clouds, or on the observed velocities for ``none``; ``actions``: ``continuous``
     velocities or ``fan`` indices (:mod:`agents.fan_actions`); ``planner_costs``: the same MPC's
-    terms for every fan candidate join the observation (:mod:`agents.planner_costs`)."""
+    terms for every fan candidate join the observation (:mod:`agents.planner_costs`);
+    ``planner``: settings of that MPC replacing its defaults (:func:`agents.planners.mpc_params`;
+    stored as the pipeline's ``planner`` entry when not empty)."""
     if predictor not in PREDICTORS:
         raise ValueError(f"predictor: expected one of {PREDICTORS}, got {predictor!r}")
     _check_actions(actions, residual, planner_costs)
+    if planner and not (residual or planner_costs):
+        raise ValueError("planner settings: the pipeline runs no MPC (needs residual or planner_costs)")
     keys = list(BASE_KEYS)
     if residual:
         keys.append(HINT_KEY)
@@ -93,6 +98,8 @@ def pipeline_for(
         out["residual"] = source
     if planner_costs:
         out["planner_costs"] = source
+    if planner:
+        out["planner"] = dict(planner)
     if actions != "continuous":
         out["actions"] = actions
     return out
@@ -160,14 +167,16 @@ def env_overrides(
 def wrap_pipeline(env: gym.Env, pipeline: Mapping[str, Any]) -> gym.Env:
     """Apply the pipeline's planner residual (``residual``: a :class:`agents.residual.PlannerResidual`
     source, absent or ``None`` for a plain policy), planner terms (``planner_costs``: a
-    :class:`agents.planner_costs.PlannerCosts` source), action mode (``actions``), key filter and
+    :class:`agents.planner_costs.PlannerCosts` source), the settings of their MPC (``planner``),
+    action mode (``actions``), key filter and
     scaling to a made env."""
     actions = pipeline.get("actions", "continuous")
     _check_actions(actions, bool(pipeline.get("residual")), bool(pipeline.get("planner_costs")))
+    planner = pipeline.get("planner")  # settings of the MPC below (absent: its defaults)
     if pipeline.get("residual"):
-        env = PlannerResidual(env, pipeline["residual"])
+        env = PlannerResidual(env, pipeline["residual"], planner)
     if pipeline.get("planner_costs"):
-        env = PlannerCosts(env, pipeline["planner_costs"])
+        env = PlannerCosts(env, pipeline["planner_costs"], planner)
     if actions == "fan":
         env = FanActions(env)
     env = FilterObservation(env, list(pipeline["keys"]))
@@ -228,6 +237,22 @@ def parse_env_set(items: list[str] | None) -> dict[str, Any]:
             if not isinstance(node, dict):
                 raise ValueError(f"--env-set {item!r}: {part!r} is set to a value already")
         node[leaf] = yaml.safe_load(value)
+    return out
+
+
+def parse_planner_set(items: list[str] | None, option: str = "--planner-set") -> dict[str, Any]:
+    """``["safety_margin=0.2", "chance_threshold=0"]`` -> MPC settings (values read as YAML,
+    checked by :func:`agents.planners.mpc_params`); a clear error naming ``option`` and a
+    malformed item."""
+    from agents.planners import mpc_params
+
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key or "." in key:
+            raise ValueError(f"{option} {item!r}: expected KEY=VALUE (an MpcParams field)")
+        out[key] = yaml.safe_load(value)
+    mpc_params(out, option)
     return out
 
 

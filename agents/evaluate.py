@@ -37,6 +37,7 @@ from agents.common import (
     RUNS_DIR,
     env_overrides,
     load_yaml,
+    parse_planner_set,
     portable,
     weights_fingerprint,
     wrap_pipeline,
@@ -69,12 +70,20 @@ def is_builtin(spec: str) -> bool:
     return spec in BASELINES or spec in PLANNERS or spec.startswith("mpc:")
 
 
+def mpc_settings(spec: str) -> dict[str, Any]:
+    """The planner settings of an ``mpc:...@key=value,key=value`` spec (values read as YAML;
+    checked by :func:`agents.planners.mpc_params`); ``{}`` without ``@``."""
+    _, sep, tail = spec.partition("@")
+    return parse_planner_set(tail.split(","), f"policy {spec!r}") if sep else {}
+
+
 def mpc_predictor(spec: str, scene: str | None = None) -> dict[str, Any]:
-    """The env ``predictor`` override of an ``mpc:<forecaster>[:<option>]`` spec: the option is
-    the noise std [m/s] of ``constant_velocity``, or for ``social_implicit`` a folder of weights
-    files ``<scene>.pt`` used instead of the shipped ones (e.g. an earlier stage's; resolved
-    when ``scene`` is given)."""
-    parts = spec.split(":")
+    """The env ``predictor`` override of an ``mpc:<forecaster>[:<option>][@<settings>]`` spec: the
+    option is the noise std [m/s] of ``constant_velocity``, or for ``social_implicit`` a folder of
+    weights files ``<scene>.pt`` used instead of the shipped ones (e.g. an earlier stage's;
+    resolved when ``scene`` is given); the settings (:func:`mpc_settings`) are the planner's."""
+    mpc_settings(spec)
+    parts = spec.partition("@")[0].split(":")
     if parts[0] != "mpc" or len(parts) not in (2, 3) or parts[1] not in MPC_FORECASTERS:
         raise ValueError(f"policy {spec!r}: expected mpc:<forecaster>[:<noise_std>|:<weights folder>] "
                          f"with forecaster one of {MPC_FORECASTERS}")
@@ -126,9 +135,10 @@ def policy_label(spec: str) -> str:
     if spec == "privileged":
         return "privileged (upper bound)"
     if spec.startswith("mpc:"):
-        p, option = mpc_predictor(spec), spec.split(":")[2:]
+        p, option = mpc_predictor(spec), spec.partition("@")[0].split(":")[2:]
         extra = (f", noise {p['noise_std']:g} m/s" if "noise_std" in p
                  else f", weights {option[0]}" if option else "")
+        extra += "".join(f", {k} {v}" for k, v in mpc_settings(spec).items())
         return f"MPC ({p['type']}{extra})"
     from agents.train_ppo import load_hyperparams
 
@@ -140,6 +150,7 @@ def policy_label(spec: str) -> str:
         label += f", {cfg['pipeline']['actions']} actions"
     if cfg["pipeline"].get("planner_costs"):
         label += " scored by the MPC's terms"
+    label += "".join(f", {k} {v}" for k, v in (cfg["pipeline"].get("planner") or {}).items())
     if cfg.get("pretrain") or cfg.get("init_from"):
         label += ", BC"  # warm-started by behaviour cloning (agents/imitation.py)
         expert = (cfg.get("pretrain") or {}).get("expert", "mpc")
@@ -180,7 +191,7 @@ def build(spec: str, scene: str, rerun: Any = None, pedestrians: str = "replay",
 
         return env, OrcaPolicy(env.unwrapped.cfg)
     if spec in PLANNERS or spec.startswith("mpc:"):
-        from agents.planners import MpcPolicy, PrivilegedPolicy, StandStillPolicy
+        from agents.planners import MpcPolicy, PrivilegedPolicy, StandStillPolicy, mpc_params
 
         predictor = mpc_predictor(spec, scene) if spec.startswith("mpc:") else {"type": "none"}
         env = gym.make(env_id, config={"predictor": predictor}, **scenario)
@@ -191,7 +202,8 @@ def build(spec: str, scene: str, rerun: Any = None, pedestrians: str = "replay",
         if spec == "privileged":
             return env, PrivilegedPolicy(env)
         source = "velocity" if predictor["type"] == "none" else "samples"
-        return env, MpcPolicy(env.unwrapped.cfg, source=source)
+        params = mpc_params(mpc_settings(spec))
+        return env, MpcPolicy(env.unwrapped.cfg, params, source=source)
     from stable_baselines3 import PPO
 
     folder = Path(spec)
@@ -414,7 +426,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policies", nargs="+", default=None,
                     help="goal, orca, stand_still, privileged, mpc:<forecaster>[:<noise>|:<weights "
-                         "folder>] and/or PPO "
+                         "folder>][@<setting>=<value>,...] (MpcParams) and/or PPO "
                          "folders (default: the planners and baselines of DEFAULT_POLICIES, then "
                          "agents/policies/*)")
     ap.add_argument("--scenes", nargs="+", choices=sorted(SCENE_IDS), default=list(SCENE_IDS))

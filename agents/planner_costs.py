@@ -16,6 +16,7 @@ PPO learns when to trade its terms differently.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -48,12 +49,14 @@ def cost_features(scores: dict[str, np.ndarray], choice: int, horizon: float) ->
 class PlannerCosts(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """Adds :data:`COSTS_KEY` and :data:`CHOICE_KEY` (see the module)."""
 
-    def __init__(self, env: gym.Env, source: Literal["samples", "velocity"]) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, source=source)
+    def __init__(self, env: gym.Env, source: Literal["samples", "velocity"],
+                 planner: Mapping[str, Any] | None = None) -> None:
+        """``planner``: MPC settings replacing the defaults (:func:`agents.planners.mpc_params`)."""
+        gym.utils.RecordConstructorArgs.__init__(self, source=source, planner=planner)
         gym.ObservationWrapper.__init__(self, env)
         from agents.planners import observation_mpc
 
-        self._policy = observation_mpc(env, source, "planner_costs")
+        self._policy = observation_mpc(env, source, "planner_costs", planner)
         n = len(self._policy.planner.velocities) * len(COST_FEATURES)
         assert isinstance(env.observation_space, spaces.Dict)
         entries = dict(env.observation_space.spaces)

@@ -11,6 +11,7 @@ planner, and learning starts from it (residual reinforcement learning).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -25,12 +26,14 @@ RESIDUAL_SCALE = 2.0
 class PlannerResidual(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Adds the planner's proposal to the observation and executes ``proposal + 2 * action``."""
 
-    def __init__(self, env: gym.Env, source: Literal["samples", "velocity"]) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, source=source)
+    def __init__(self, env: gym.Env, source: Literal["samples", "velocity"],
+                 planner: Mapping[str, Any] | None = None) -> None:
+        """``planner``: MPC settings replacing the defaults (:func:`agents.planners.mpc_params`)."""
+        gym.utils.RecordConstructorArgs.__init__(self, source=source, planner=planner)
         gym.Wrapper.__init__(self, env)
         from agents.planners import observation_mpc
 
-        self._planner = observation_mpc(env, source, "residual")
+        self._planner = observation_mpc(env, source, "residual", planner)
         assert isinstance(env.observation_space, spaces.Dict)
         entries = dict(env.observation_space.spaces)
         entries[HINT_KEY] = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)

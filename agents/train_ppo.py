@@ -39,6 +39,7 @@ from agents.common import (
     load_yaml,
     make_env,
     parse_env_set,
+    parse_planner_set,
     pipeline_for,
     portable,
     resolve_portable,
@@ -215,6 +216,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--init-from", type=Path, default=None,
                     help="start from this model's policy (e.g. another run's pretrained_model.zip) "
                     "instead of a warm start")
+    ap.add_argument("--planner-set", action="append", default=None, metavar="KEY=VALUE",
+                    help="a setting of the MPC inside the pipeline (residual or planner costs), "
+                    "repeatable, e.g. safety_margin=0.2 (agents.planners.MpcParams; the fan is fixed); "
+                    "stored in the run's pipeline")
     ap.add_argument("--env-set", action="append", default=None, metavar="KEY=VALUE",
                     help="scenario override for the training envs, repeatable "
                     "(e.g. reward.collision=-1.0); evaluation uses the scenario as it is")
@@ -264,7 +269,8 @@ def main(argv: list[str] | None = None) -> Path:
     actions = str(hp.get("actions", "continuous")) if args.actions == "auto" else args.actions
     planner_costs = args.planner_costs == "on" or (
         args.planner_costs == "auto" and bool(hp.get("planner_costs", False)))
-    pipeline = pipeline_for(args.predictor, residual=residual, actions=actions, planner_costs=planner_costs)
+    pipeline = pipeline_for(args.predictor, residual=residual, actions=actions, planner_costs=planner_costs,
+                            planner=parse_planner_set(args.planner_set))
     memo = args.memo_forecasts == "on" or (
         args.memo_forecasts == "auto" and args.predictor == "social_implicit"
     )

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import multiprocessing
 from typing import Any
 
 from agents.evaluate import SCENE_IDS, build
@@ -30,15 +31,32 @@ GRID: dict[str, tuple[Any, ...]] = {
 }
 
 
-def score(specs: list[str], scene: str, params: MpcParams, episodes: int, seed: int) -> tuple[float, float]:
-    """(mean success, mean collision) of ``specs`` with ``params`` on the training windows."""
+def _episodes(job: tuple[str, str, MpcParams, list[int]]) -> list[dict[str, float]]:
+    """Episode metrics of one spec with ``params`` on the training windows of ``seeds``."""
+    spec, scene, params, seeds = job
+    env, policy = build(spec, scene)
+    cfg = env.unwrapped.cfg
+    policy.planner = MpcPlanner(params, cfg.robot.radius, cfg.pedestrian_radius, cfg.robot.max_speed)
+    results = run_episodes(env, policy, seeds, window="train")
+    env.close()
+    return results
+
+
+def score(specs: list[str], scene: str, params: MpcParams, episodes: int, seed: int,
+          workers: int = 1) -> tuple[float, float]:
+    """(mean success, mean collision) of ``specs`` with ``params`` on the training windows;
+    ``workers`` > 1 splits the episodes over that many processes (the same episodes, so the
+    same figures as one process)."""
+    seeds = list(range(seed, seed + episodes))
+    jobs = [(spec, scene, params, seeds[i::workers]) for spec in specs for i in range(workers)]
+    if workers > 1:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            parts = pool.map(_episodes, jobs)
+    else:
+        parts = [_episodes(job) for job in jobs]
     success = collision = 0.0
-    for spec in specs:
-        env, policy = build(spec, scene)
-        cfg = env.unwrapped.cfg
-        policy.planner = MpcPlanner(params, cfg.robot.radius, cfg.pedestrian_radius, cfg.robot.max_speed)
-        s = summarize(run_episodes(env, policy, range(seed, seed + episodes), window="train"))
-        env.close()
+    for k in range(len(specs)):
+        s = summarize([r for part in parts[k * workers:(k + 1) * workers] for r in part])
         success += s["success"] / len(specs)
         collision += s["collision"] / len(specs)
     return success, collision
@@ -51,9 +69,10 @@ def main(argv: list[str] | None = None) -> MpcParams:
     ap.add_argument("--seed", type=int, default=10_000)
     ap.add_argument("--policies", nargs="+", default=["mpc:constant_velocity", "mpc:social_implicit"])
     ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=1, help="processes the episodes are split over")
     args = ap.parse_args(argv)
     best = MpcParams()
-    best_score = score(args.policies, args.scene, best, args.episodes, args.seed)
+    best_score = score(args.policies, args.scene, best, args.episodes, args.seed, args.workers)
     print(f"start {best} -> success {best_score[0]:.3f} collision {best_score[1]:.3f}", flush=True)
     for _ in range(args.rounds):
         for key, values in GRID.items():
@@ -61,7 +80,7 @@ def main(argv: list[str] | None = None) -> MpcParams:
                 if getattr(best, key) == value:
                     continue
                 trial = dataclasses.replace(best, **{key: value})
-                s = score(args.policies, args.scene, trial, args.episodes, args.seed)
+                s = score(args.policies, args.scene, trial, args.episodes, args.seed, args.workers)
                 print(f"{key}={value}: success {s[0]:.3f} collision {s[1]:.3f}", flush=True)
                 if (s[0], -s[1]) > (best_score[0], -best_score[1]):
                     best, best_score = trial, s

@@ -215,6 +215,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--noise-factor", type=float, default=1.0,
                    help="online only: multiply our input-noise factors (every observed-frame bin) "
                         "by this, e.g. to trace ours' spread/accuracy trade-off against --cv-noise")
+    p.add_argument("--full-drift", type=float, nargs=2, default=None, metavar=("BASE", "PER_SPEED"),
+                   help="online only: give our full-history agents (bin 8) the per-agent velocity "
+                        "drift std = BASE [m/s] + PER_SPEED x speed that shorter histories get "
+                        "(shipped: none), to trace its AMD/accuracy trade-off")
     p.add_argument("--models", default=None,
                    help="comma list of ours, official (table1 default ours,official) and cv "
                         "(online default ours,official,cv)")
@@ -235,6 +239,8 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"--noise-factor must be > 0, got {a.noise_factor}")
     if a.noise_factor != 1.0 and a.protocol != "online":
         raise SystemExit("--noise-factor applies to --protocol online only")
+    if a.full_drift is not None and (a.protocol != "online" or min(a.full_drift) < 0):
+        raise SystemExit(f"--full-drift: two scales >= 0, --protocol online only; got {a.full_drift}")
     torch.set_num_threads(a.threads)
     splits = list(SPLITS) if a.split == "all" else a.split.split(",")
     for s in splits:

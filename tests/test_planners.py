@@ -126,6 +126,57 @@ def test_mpc_params_and_policy_validation():
     assert np.array_equal(StandStillPolicy().predict(obs)[0], np.zeros(2, dtype=np.float32))
 
 
+def test_mpc_settings_replace_the_defaults_and_bad_ones_are_named():
+    """``mpc_params``: the given fields replace the defaults (ints read as floats where a float
+    is meant, lists as tuples); an unknown name, a wrong kind or a bad value names the key."""
+    from agents.planners import mpc_params
+
+    assert mpc_params(None) == MpcParams()
+    p = mpc_params({"safety_margin": 0.2, "chance_threshold": 0, "horizon_steps": 9, "speeds": [0.5, 1]})
+    assert p == MpcParams(safety_margin=0.2, chance_threshold=0.0, horizon_steps=9, speeds=(0.5, 1.0))
+    assert isinstance(p.chance_threshold, float)
+    for bad, match in [({"margin": 0.2}, "opt.margin: not an MPC setting"),
+                       ({"safety_margin": "wide"}, "opt.safety_margin: expected float"),
+                       ({"headings": 2.5}, "opt.headings: expected int"),
+                       ({"risk_weight": True}, "opt.risk_weight: expected float"),
+                       ({"speeds": 1.0}, "opt.speeds: expected tuple"),
+                       ({"chance_threshold": 2.0}, "opt: chance_threshold")]:
+        with pytest.raises(ValueError, match=match):
+            mpc_params(bad, "opt")
+
+
+def test_mpc_spec_with_settings(tmp_path):
+    """``mpc:<forecaster>[:<option>]@k=v,...``: the settings reach the planner and the row label;
+    malformed or unknown ones are errors naming the spec."""
+    from agents.evaluate import mpc_predictor, mpc_settings, policy_label
+
+    spec = "mpc:constant_velocity:0.6@safety_margin=0.2,chance_threshold=0"
+    assert mpc_settings(spec) == {"safety_margin": 0.2, "chance_threshold": 0}
+    assert mpc_settings("mpc:social_implicit") == {}
+    assert mpc_predictor(spec) == {"type": "constant_velocity", "noise_std": 0.6}
+    assert policy_label(spec) == ("MPC (constant_velocity, noise 0.6 m/s, safety_margin 0.2, "
+                                  "chance_threshold 0)")
+    (tmp_path / "eth.pt").write_bytes(b"")
+    weights = mpc_predictor(f"mpc:social_implicit:{tmp_path}@risk_weight=4", "eth")["weights"]
+    assert weights == str(tmp_path / "eth.pt")
+    for bad, match in [("mpc:none@safety_margin", "'safety_margin': expected KEY=VALUE"),
+                       ("mpc:none@margin=1", "margin: not an MPC setting")]:
+        with pytest.raises(ValueError, match=match):
+            mpc_predictor(bad)
+
+
+@pytest.mark.usefixtures("real_data")
+def test_mpc_spec_settings_are_the_planners():
+    """The built planner holds the spec's settings; the default values spelt out give the
+    default planner's episodes."""
+    from agents.evaluate import build, episode_results
+
+    _, policy = build("mpc:none@safety_margin=0.3,horizon_steps=9", "eth")
+    assert policy.planner.params == MpcParams(safety_margin=0.3, horizon_steps=9)
+    same = episode_results("mpc:none@safety_margin=0.1", "eth", [0, 1])
+    assert same == episode_results("mpc:none", "eth", [0, 1])
+
+
 # --- forecasters ------------------------------------------------------------------------------
 
 
@@ -389,3 +440,13 @@ def test_evaluate_on_the_training_windows(tmp_path):
     assert train[0]["path_length"] != evaluation[0]["path_length"]
     assert json.loads((tmp_path / "train" / "results.json").read_text())["window"] == "train"
     assert "(training windows, seeds 0..2)" in (tmp_path / "train" / "results.md").read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
+def test_tune_mpc_workers_give_the_figures_of_one_process():
+    """``tune_mpc --workers 2`` splits the same episodes over processes: the same figures."""
+    from agents.tune_mpc import score
+
+    p = MpcParams(safety_margin=0.2)
+    assert score(["mpc:none"], "eth", p, 6, 10_000, workers=2) == score(["mpc:none"], "eth", p, 6, 10_000)

@@ -231,9 +231,30 @@ def test_noise_factor_scales_our_input_noise_factors_only() -> None:
     from predictor.online_report import _sampler
 
     shipped = load_pretrained("hotel").observed_noise
-    a = argparse.Namespace(weights=None, noise_factor=1.5, cv_noise=0.3)
+    a = argparse.Namespace(weights=None, noise_factor=1.5, cv_noise=0.3, full_drift=None)
     np.testing.assert_allclose(_sampler("ours", "hotel", a).__self__.observed_noise, 1.5 * shipped)
     with pytest.raises(SystemExit, match="online only"):
         main(["--split", "hotel", "--noise-factor", "2"])
     with pytest.raises(SystemExit, match="> 0"):
         main(["--split", "hotel", "--protocol", "online", "--noise-factor", "0"])
+
+
+def test_full_drift_sets_the_full_history_row_only() -> None:
+    """``--full-drift BASE PER_SPEED`` gives bin 8 (full histories) that drift and keeps the
+    shipped drift of bins 1..7; it is refused outside the online protocol and for negative scales."""
+    import argparse
+
+    from predictor.evaluate import main
+    from predictor.inference import load_pretrained
+    from predictor.online_report import _sampler
+
+    shipped = load_pretrained("zara2").observed_drift
+    assert np.all(shipped[-1] == 0)  # the shipped files leave full histories alone
+    a = argparse.Namespace(weights=None, noise_factor=1.0, cv_noise=0.3, full_drift=[0.2, 0.1])
+    drift = _sampler("ours", "zara2", a).__self__.observed_drift
+    np.testing.assert_allclose(drift[:-1], shipped[:-1])
+    np.testing.assert_allclose(drift[-1], [0.2, 0.1])
+    with pytest.raises(SystemExit, match="--full-drift"):
+        main(["--split", "zara2", "--full-drift", "0.2", "0"])
+    with pytest.raises(SystemExit, match="--full-drift"):
+        main(["--split", "zara2", "--protocol", "online", "--full-drift", "-0.1", "0"])

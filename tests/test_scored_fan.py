@@ -52,6 +52,36 @@ def test_planner_costs_need_fan_actions() -> None:
     assert pl["planner_costs"] == "velocity" and COSTS_KEY in pl["keys"] and CHOICE_KEY in pl["keys"]
     assert pipeline_for("social_implicit", actions="fan", planner_costs=True)["planner_costs"] == "samples"
     assert "planner_costs" not in pipeline_for("none", actions="fan")  # stored pipelines unchanged
+    assert "planner" not in pipeline_for("none", actions="fan", planner_costs=True, planner={})
+    with pytest.raises(ValueError, match="runs no MPC"):
+        pipeline_for("none", actions="fan", planner={"safety_margin": 0.2})
+
+
+@pytest.mark.usefixtures("real_data")
+def test_pipeline_planner_settings_reach_the_wrappers_mpc() -> None:
+    """A pipeline's ``planner`` settings are the MPC's inside the planner-cost (and residual)
+    wrapper; settings that would change the fan of candidates are refused."""
+    from agents.common import parse_planner_set
+    from agents.residual import PlannerResidual
+
+    settings = parse_planner_set(["safety_margin=0.2", "chance_threshold=0"])
+    scored = pipeline_for("none", actions="fan", planner_costs=True, planner=settings)
+    env = make_env("CrowdNav-ETH-v0", scored)
+    costs = env
+    while not isinstance(costs, PlannerCosts):
+        costs = costs.env
+    assert costs._policy.planner.params == MpcParams(safety_margin=0.2, chance_threshold=0.0)
+    env.close()
+    env = make_env("CrowdNav-ETH-v0", pipeline_for("none", residual=True, planner={"risk_weight": 4}))
+    residual = env
+    while not isinstance(residual, PlannerResidual):
+        residual = residual.env
+    assert residual._planner.planner.params == MpcParams(risk_weight=4.0)
+    env.close()
+    with pytest.raises(ValueError, match="planner.headings: the fan of candidates is fixed"):
+        make_env("CrowdNav-ETH-v0", {**scored, "planner": {"headings": 36}})
+    with pytest.raises(ValueError, match="--planner-set 'safety_margin': expected KEY=VALUE"):
+        parse_planner_set(["safety_margin"])
 
 
 @pytest.mark.usefixtures("real_data")
@@ -176,9 +206,10 @@ def test_scored_policy_refuses_what_it_cannot_score() -> None:
 @pytest.mark.slow
 @pytest.mark.usefixtures("real_data")
 def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path) -> None:  # noqa: ANN001
-    """``--actions fan --planner-costs on`` end to end: no warm start by default, the run starts as
-    the MPC, the shipped folder rebuilds the pipeline in ``evaluate.py`` and, untrained (0 PPO
-    updates), drives exactly the episodes of ``mpc:none``."""
+    """``--actions fan --planner-costs on --planner-set ...`` end to end: no warm start by default,
+    the run starts as the MPC with those settings, the shipped folder rebuilds the pipeline in
+    ``evaluate.py`` and, untrained (0 PPO updates), drives exactly the episodes of
+    ``mpc:none@<the settings>``."""
     from agents import train_ppo
     from agents.common import load_yaml
     from agents.evaluate import episode_results, policy_label
@@ -186,17 +217,20 @@ def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path) -> None: 
 
     run = train_ppo.main(["--timesteps", "256", "--n-envs", "1", "--predictor", "none", "--actions", "fan",
                           "--planner-costs", "on", "--critic-warmup", "1",
+                          "--planner-set", "safety_margin=0.3",
                           "--eval-freq", "256", "--eval-episodes", "1", "--out", str(tmp_path / "run"),
                           "--no-progress", "--hyperparams", str(_hyperparams(tmp_path))])
     cfg = load_yaml(run / "config.yml")
     assert cfg["pipeline"]["planner_costs"] == "velocity" and cfg["policy"].endswith("PlannerScoredFanPolicy")
+    assert cfg["pipeline"]["planner"] == {"safety_margin": 0.3}
     assert cfg["pretrain"] is None  # --pretrain auto: a scored policy needs no warm start
     assert cfg["scored_fan"] == {"init_weights": INIT_WEIGHTS, "weight_scale": WEIGHT_SCALE}
     assert cfg["critic_warmup"] == 1  # the actor stayed frozen: the policy is still the MPC
     folder = ship(run, "final", name="eth_none_scored", root=tmp_path)
-    assert policy_label(str(folder)).startswith("PPO (none, seed 0, fan actions scored by the MPC's terms")
+    assert policy_label(str(folder)).startswith(
+        "PPO (none, seed 0, fan actions scored by the MPC's terms, safety_margin 0.3")
     ours = episode_results(str(folder), "eth", [0, 1])
-    mpc = episode_results("mpc:none", "eth", [0, 1])
+    mpc = episode_results("mpc:none@safety_margin=0.3", "eth", [0, 1])
     for a, b in zip(ours, mpc, strict=True):
         assert (a["success"], a["collision"], a["steps"]) == (b["success"], b["collision"], b["steps"])
 

@@ -23,8 +23,8 @@ with ``source="velocity"`` (``mpc:none``), extrapolates the observed velocities 
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 import numpy as np
@@ -203,17 +203,52 @@ def observation_knots(
 
 
 SOURCES = ("samples", "velocity")  #: what an :class:`MpcPolicy` plans on
+#: settings that shape the candidate fan, which fan actions and planner costs index
+FAN_SETTINGS = ("speeds", "headings", "second_speeds", "second_headings")
 
 
-def observation_mpc(env: Any, source: str, option: str) -> MpcPolicy:
+def mpc_params(settings: Mapping[str, Any] | None, option: str = "planner") -> MpcParams:
+    """:class:`MpcParams` with ``settings`` (field name -> value) replacing the defaults; an
+    unknown name or a value of the wrong kind is an error naming ``option`` and the key."""
+    kinds = {f.name: type(getattr(MpcParams(), f.name)) for f in fields(MpcParams)}
+    values: dict[str, Any] = {}
+    for key, value in (settings or {}).items():
+        if key not in kinds:
+            raise ValueError(f"{option}.{key}: not an MPC setting; expected one of {sorted(kinds)}")
+        kind = kinds[key]
+        if kind is tuple:
+            ok = isinstance(value, list | tuple) and all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+            value = tuple(float(v) for v in value) if ok else value
+        elif kind is float:
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            value = float(value) if ok else value
+        else:
+            ok = isinstance(value, int) and not isinstance(value, bool)
+        if not ok:
+            raise ValueError(f"{option}.{key}: expected {kind.__name__}, got {value!r}")
+        values[key] = value
+    try:
+        return MpcParams(**values)
+    except ValueError as err:
+        raise ValueError(f"{option}: {err}") from None
+
+
+def observation_mpc(env: Any, source: str, option: str,
+                    settings: Mapping[str, Any] | None = None) -> MpcPolicy:
     """The :class:`MpcPolicy` a wrapper of ``env`` runs on its observations (``source``:
-    :data:`SOURCES`); ``option`` names the wrapper's setting in the errors."""
+    :data:`SOURCES`; ``settings``: :func:`mpc_params` overrides of the planner's defaults);
+    ``option`` names the wrapper's setting in the errors."""
     if source not in SOURCES:
         raise ValueError(f"{option} source: expected one of {SOURCES}, got {source!r}")
+    fixed = sorted(set(settings or {}) & set(FAN_SETTINGS))
+    if fixed:
+        raise ValueError(f"{option} planner.{fixed[0]}: the fan of candidates is fixed in a policy's "
+                         "pipeline (agents/fan_actions.py)")
     cfg = env.unwrapped.cfg
     if source == "samples" and cfg.predictor.type == "none":
         raise ValueError(f"{option} source 'samples' needs forecast clouds: the predictor is 'none'")
-    return MpcPolicy(cfg, source=source)  # type: ignore[arg-type]  # checked above
+    return MpcPolicy(cfg, mpc_params(settings, f"{option} planner"), source=source)  # type: ignore[arg-type]
 
 
 class MpcPolicy:
