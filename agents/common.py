@@ -19,8 +19,9 @@ The ``none`` ablation keeps the same keys and scales minus the two forecast summ
 
 from __future__ import annotations
 
+import functools
 import hashlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -212,12 +213,20 @@ def env_factory(
     memo_forecasts: bool = False,
     forecaster_path: str | None = None,
     overrides: Mapping[str, Any] | None = None,
+    hard_starts: tuple[Sequence[int], float] | None = None,
 ) -> Callable[[], gym.Env]:
     """A picklable env constructor for vector envs (workers import ``agents``); ``overrides``:
-    scenario keywords merged last (e.g. ``{"reward": {"collision": -1.0}}``)."""
+    scenario keywords merged last (e.g. ``{"reward": {"collision": -1.0}}``); ``hard_starts``:
+    (seeds, share) of :class:`agents.hard_starts.HardStarts` around the raw env."""
 
     def _make() -> gym.Env:
-        return make_env(env_id, pipeline, window, memo_forecasts, forecaster_path, **dict(overrides or {}))
+        inner = None
+        if hard_starts is not None:
+            from agents.hard_starts import HardStarts
+
+            inner = functools.partial(HardStarts, seeds=hard_starts[0], share=hard_starts[1])
+        return make_env(env_id, pipeline, window, memo_forecasts, forecaster_path, inner,
+                        **dict(overrides or {}))
 
     return _make
 

@@ -151,6 +151,8 @@ def policy_label(spec: str) -> str:
     if cfg["pipeline"].get("planner_costs"):
         label += " scored by the MPC's terms"
     label += "".join(f", {k} {v}" for k, v in (cfg["pipeline"].get("planner") or {}).items())
+    if cfg.get("hard_starts"):
+        label += f", hard starts {cfg['hard_starts']['share']:g}"  # agents/hard_starts.py
     if cfg.get("pretrain") or cfg.get("init_from"):
         label += ", BC"  # warm-started by behaviour cloning (agents/imitation.py)
         expert = (cfg.get("pretrain") or {}).get("expert", "mpc")

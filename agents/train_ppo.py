@@ -49,6 +49,7 @@ from agents.common import (
     weights_fingerprint,
 )
 from agents.fan_actions import ACTION_MODES
+from agents.hard_starts import load_hard_seeds
 from agents.imitation import EXPERTS, PretrainConfig
 
 HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
@@ -220,6 +221,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="a setting of the MPC inside the pipeline (residual or planner costs), "
                     "repeatable, e.g. safety_margin=0.2 (agents.planners.MpcParams; the fan is fixed); "
                     "stored in the run's pipeline")
+    ap.add_argument("--hard-starts", type=Path, default=None,
+                    help="JSON of training-window seeds (agents/hard_starts.py): a share of the "
+                    "training resets restarts one of these episodes")
+    ap.add_argument("--hard-share", type=float, default=0.5,
+                    help="with --hard-starts: the share of training resets that do")
     ap.add_argument("--env-set", action="append", default=None, metavar="KEY=VALUE",
                     help="scenario override for the training envs, repeatable "
                     "(e.g. reward.collision=-1.0); evaluation uses the scenario as it is")
@@ -282,6 +288,9 @@ def main(argv: list[str] | None = None) -> Path:
     skip_pretrain = args.init_from is not None or (planner_costs and args.pretrain == "auto")
     pretrain_cfg = None if skip_pretrain else pretrain_config(hp, args)
     env_set = parse_env_set(args.env_set)
+    hard_seeds = load_hard_seeds(args.hard_starts) if args.hard_starts is not None else None
+    if not 0.0 <= args.hard_share <= 1.0:
+        raise SystemExit(f"--hard-share must be in [0, 1], got {args.hard_share}")
     # residual and planner-scored policies start as the planner: warm without a warm start
     warm = pretrain_cfg is not None or args.init_from is not None or residual or planner_costs
     critic_warmup = int(args.critic_warmup if args.critic_warmup is not None
@@ -308,6 +317,8 @@ def main(argv: list[str] | None = None) -> Path:
         "critic_warmup": critic_warmup,
         "init_from": portable(args.init_from) if args.init_from is not None else None,
         "env_set": env_set,
+        "hard_starts": ({"from": portable(args.hard_starts), "share": args.hard_share, "seeds": hard_seeds}
+                        if hard_seeds else None),
         "pipeline": pipeline,
         "memo_forecasts": memo,
         "forecaster_weights": weights_fingerprint(args.predictor, scene_of(env_id)),
@@ -329,7 +340,8 @@ def main(argv: list[str] | None = None) -> Path:
         save_yaml(config, out / "config.yml")
 
     set_random_seed(args.seed)
-    fns = [env_factory(f"crowdenv:{env_id}", pipeline, "train", memo, bundled, env_set)
+    hard = (hard_seeds, args.hard_share) if hard_seeds else None
+    fns = [env_factory(f"crowdenv:{env_id}", pipeline, "train", memo, bundled, env_set, hard)
            for _ in range(n_envs)]
     vec = SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
     vec = VecMonitor(vec)

@@ -206,7 +206,8 @@ def test_scored_policy_refuses_what_it_cannot_score() -> None:
 @pytest.mark.slow
 @pytest.mark.usefixtures("real_data")
 def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path) -> None:  # noqa: ANN001
-    """``--actions fan --planner-costs on --planner-set ...`` end to end: no warm start by default,
+    """``--actions fan --planner-costs on --planner-set ... --hard-starts ...`` end to end (the
+    hard starts recorded in the run config): no warm start by default,
     the run starts as the MPC with those settings, the shipped folder rebuilds the pipeline in
     ``evaluate.py`` and, untrained (0 PPO updates), drives exactly the episodes of
     ``mpc:none@<the settings>``."""
@@ -215,20 +216,23 @@ def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path) -> None: 
     from agents.evaluate import episode_results, policy_label
     from agents.ship import ship
 
+    hard = tmp_path / "hard.json"
+    hard.write_text('{"seeds": [10003, 10011]}')
     run = train_ppo.main(["--timesteps", "256", "--n-envs", "1", "--predictor", "none", "--actions", "fan",
                           "--planner-costs", "on", "--critic-warmup", "1",
-                          "--planner-set", "safety_margin=0.3",
+                          "--planner-set", "safety_margin=0.3", "--hard-starts", str(hard),
                           "--eval-freq", "256", "--eval-episodes", "1", "--out", str(tmp_path / "run"),
                           "--no-progress", "--hyperparams", str(_hyperparams(tmp_path))])
     cfg = load_yaml(run / "config.yml")
     assert cfg["pipeline"]["planner_costs"] == "velocity" and cfg["policy"].endswith("PlannerScoredFanPolicy")
     assert cfg["pipeline"]["planner"] == {"safety_margin": 0.3}
+    assert cfg["hard_starts"]["seeds"] == [10003, 10011] and cfg["hard_starts"]["share"] == 0.5
     assert cfg["pretrain"] is None  # --pretrain auto: a scored policy needs no warm start
     assert cfg["scored_fan"] == {"init_weights": INIT_WEIGHTS, "weight_scale": WEIGHT_SCALE}
     assert cfg["critic_warmup"] == 1  # the actor stayed frozen: the policy is still the MPC
     folder = ship(run, "final", name="eth_none_scored", root=tmp_path)
     assert policy_label(str(folder)).startswith(
-        "PPO (none, seed 0, fan actions scored by the MPC's terms, safety_margin 0.3")
+        "PPO (none, seed 0, fan actions scored by the MPC's terms, safety_margin 0.3, hard starts 0.5")
     ours = episode_results(str(folder), "eth", [0, 1])
     mpc = episode_results("mpc:none@safety_margin=0.3", "eth", [0, 1])
     for a, b in zip(ours, mpc, strict=True):
