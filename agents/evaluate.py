@@ -5,13 +5,15 @@
 
 Policies: ``goal`` (straight at the goal), ``orca`` (ORCA, the robot taking full responsibility),
 ``stand_still`` (the zero action), ``privileged`` (MPC on everyone's true future from the replay:
-an upper bound), ``mpc:<forecaster>[:<option>]`` (MPC on the observation's forecast clouds;
+an upper bound), ``mpc:<forecaster>[:<option>][@<setting>=<value>,...]`` (MPC on the
+observation's forecast clouds, with those ``MpcParams`` settings;
 forecaster = an env ``predictor.type``: ``social_implicit`` (optional folder of ``<scene>.pt``
 weights, e.g. an earlier stage's), ``official``, ``constant_velocity`` (optional noise [m/s],
 e.g. ``mpc:constant_velocity:0``), ``static``, ``ground_truth``; or
 ``none``: the observed velocities extrapolated), and PPO policy folders (``model.zip`` +
 ``config.yml`` holding the observation pipeline it was
-trained with; a training run folder works too: its ``best_model.zip`` is used). By default: both
+trained with; a training run folder works too: its ``best_model.zip`` is used, with a note on
+stderr). By default: both
 baselines on every scene and every folder under ``agents/policies/`` on its own scene.
 
 Episode ``i`` uses ``reset(seed=seed + i, options={"window": "eval"})`` for every policy, so all
@@ -225,7 +227,12 @@ def build(spec: str, scene: str, rerun: Any = None, pedestrians: str = "replay",
     if rerun is not None:
         env = rerun(env)
     env = wrap_pipeline(env, pipeline)
-    model = PPO.load(_folder_model(folder), device="cpu")
+    checkpoint = _folder_model(folder)
+    if checkpoint.name == "best_model.zip":  # a run folder: say which checkpoint the row is
+        print(f"note: {folder}: evaluating best_model.zip, the checkpoint chosen by the training-time "
+              "evaluations on the evaluation windows; ship.py --which final gives the final one",
+              file=sys.stderr)
+    model = PPO.load(checkpoint, device="cpu")
     if model.observation_space != env.observation_space:
         raise ValueError(f"{folder}: the model's observation space differs from its pipeline's")
     return env, model

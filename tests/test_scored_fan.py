@@ -205,7 +205,7 @@ def test_scored_policy_refuses_what_it_cannot_score() -> None:
 
 @pytest.mark.slow
 @pytest.mark.usefixtures("real_data")
-def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path) -> None:  # noqa: ANN001
+def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path, capsys) -> None:  # noqa: ANN001
     """``--actions fan --planner-costs on --planner-set ... --hard-starts ...`` end to end (the
     hard starts recorded in the run config): no warm start by default,
     the run starts as the MPC with those settings, the shipped folder rebuilds the pipeline in
@@ -230,6 +230,10 @@ def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path) -> None: 
     assert cfg["pretrain"] is None  # --pretrain auto: a scored policy needs no warm start
     assert cfg["scored_fan"] == {"init_weights": INIT_WEIGHTS, "weight_scale": WEIGHT_SCALE}
     assert cfg["critic_warmup"] == 1  # the actor stayed frozen: the policy is still the MPC
+    from agents.evaluate import build
+
+    build(str(run), "eth")  # a run folder: its best checkpoint, and a note saying so
+    assert "evaluating best_model.zip" in capsys.readouterr().err
     folder = ship(run, "final", name="eth_none_scored", root=tmp_path)
     assert policy_label(str(folder)).startswith(
         "PPO (none, seed 0, fan actions scored by the MPC's terms, safety_margin 0.3, hard starts 0.5")
