@@ -7,6 +7,11 @@ For each setting in turn, every value of its grid is tried with the others held 
 best; the value with the highest mean success over ``--policies`` (fewest collisions breaking
 ties) is kept. Episode i is ``reset(seed=seed + i, options={"window": "train"})``; the seeds start
 at 10,000, disjoint from the evaluation's. Prints one line per trial and the chosen settings.
+``--workers N`` splits each trial's episodes over N processes (the same figures).
+
+The chosen value is the best of many trials on the same episodes, so its gain is biased upward:
+confirm it on other seeds (``--seed``) before relying on it (docs/ppo.md, "Planner settings
+chosen for the scored policies": a +0.017 gain on 2000 ETH episodes was gone on 800 fresh ones).
 """
 
 from __future__ import annotations
