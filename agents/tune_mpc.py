@@ -10,8 +10,10 @@ at 10,000, disjoint from the evaluation's. Prints one line per trial and the cho
 ``--workers N`` splits each trial's episodes over N processes (the same figures).
 
 The chosen value is the best of many trials on the same episodes, so its gain is biased upward:
-confirm it on other seeds (``--seed``) before relying on it (docs/ppo.md, "Planner settings
-chosen for the scored policies": a +0.017 gain on 2000 ETH episodes was gone on 800 fresh ones).
+confirm it on other episodes before relying on it: ``--confirm-episodes N`` compares the start
+and the chosen settings on N training episodes from ``--confirm-seed`` (docs/ppo.md, "Planner
+settings chosen for the scored policies": a +0.017 gain on 2000 ETH episodes was gone on 800
+fresh ones).
 """
 
 from __future__ import annotations
@@ -47,24 +49,54 @@ def _episodes(job: tuple[str, str, MpcParams, list[int]]) -> list[dict[str, floa
     return results
 
 
-def score(specs: list[str], scene: str, params: MpcParams, episodes: int, seed: int,
-          workers: int = 1) -> tuple[float, float]:
-    """(mean success, mean collision) of ``specs`` with ``params`` on the training windows;
-    ``workers`` > 1 splits the episodes over that many processes (the same episodes, so the
-    same figures as one process)."""
-    seeds = list(range(seed, seed + episodes))
+def outcomes(specs: list[str], scene: str, params: MpcParams, seeds: list[int],
+             workers: int = 1) -> list[list[dict[str, float]]]:
+    """Per spec, the episode metrics with ``params`` on the training windows of ``seeds`` (in
+    seed order); ``workers`` > 1 splits the episodes over that many processes (the same
+    episodes, so the same figures as one process)."""
     jobs = [(spec, scene, params, seeds[i::workers]) for spec in specs for i in range(workers)]
     if workers > 1:
         with multiprocessing.get_context("spawn").Pool(workers) as pool:
             parts = pool.map(_episodes, jobs)
     else:
         parts = [_episodes(job) for job in jobs]
-    success = collision = 0.0
+    out = []
     for k in range(len(specs)):
-        s = summarize([r for part in parts[k * workers:(k + 1) * workers] for r in part])
+        by_seed = {seed: r for i, part in enumerate(parts[k * workers:(k + 1) * workers])
+                   for seed, r in zip(seeds[i::workers], part, strict=True)}
+        out.append([by_seed[seed] for seed in seeds])
+    return out
+
+
+def score(specs: list[str], scene: str, params: MpcParams, episodes: int, seed: int,
+          workers: int = 1) -> tuple[float, float]:
+    """(mean success, mean collision) of ``specs`` with ``params`` on the training windows of
+    seeds ``seed .. seed + episodes - 1`` (``workers``: as :func:`outcomes`)."""
+    success = collision = 0.0
+    per_spec = outcomes(specs, scene, params, list(range(seed, seed + episodes)), workers)
+    for results in per_spec:
+        s = summarize(results)
         success += s["success"] / len(specs)
         collision += s["collision"] / len(specs)
     return success, collision
+
+
+def confirm(specs: list[str], scene: str, start: MpcParams, chosen: MpcParams, episodes: int,
+            seed: int, workers: int = 1) -> list[dict[str, float]]:
+    """Per spec, ``start`` against ``chosen`` on other training episodes than the search's:
+    success rates, the episodes only the chosen / only the start succeeds in, exact McNemar p."""
+    from agents.compare import mcnemar_exact
+
+    seeds = list(range(seed, seed + episodes))
+    a = outcomes(specs, scene, start, seeds, workers)
+    b = outcomes(specs, scene, chosen, seeds, workers)
+    rows = []
+    for spec, ra, rb in zip(specs, a, b, strict=True):
+        xa, xb = [int(r["success"]) for r in ra], [int(r["success"]) for r in rb]
+        won, lost, p = mcnemar_exact(xb, xa)
+        rows.append({"spec": spec, "start": sum(xa) / episodes, "chosen": sum(xb) / episodes,
+                     "won": won, "lost": lost, "p": p})
+    return rows
 
 
 def main(argv: list[str] | None = None) -> MpcParams:
@@ -75,7 +107,14 @@ def main(argv: list[str] | None = None) -> MpcParams:
     ap.add_argument("--policies", nargs="+", default=["mpc:constant_velocity", "mpc:social_implicit"])
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--workers", type=int, default=1, help="processes the episodes are split over")
+    ap.add_argument("--confirm-episodes", type=int, default=0,
+                    help="then compare the start and the chosen settings on this many other "
+                    "training episodes (paired; 0: skip)")
+    ap.add_argument("--confirm-seed", type=int, default=20_000, help="first seed of those episodes")
     args = ap.parse_args(argv)
+    if args.confirm_episodes and args.confirm_seed < args.seed + args.episodes and \
+            args.confirm_seed + args.confirm_episodes > args.seed:
+        raise SystemExit("--confirm-seed: the confirmation episodes overlap the search's")
     best = MpcParams()
     best_score = score(args.policies, args.scene, best, args.episodes, args.seed, args.workers)
     print(f"start {best} -> success {best_score[0]:.3f} collision {best_score[1]:.3f}", flush=True)
@@ -91,6 +130,13 @@ def main(argv: list[str] | None = None) -> MpcParams:
                     best, best_score = trial, s
             print(f"-> {key}={getattr(best, key)} (success {best_score[0]:.3f})", flush=True)
     print(f"chosen: {best}")
+    if args.confirm_episodes:
+        last = args.confirm_seed + args.confirm_episodes - 1
+        for row in confirm(args.policies, args.scene, MpcParams(), best, args.confirm_episodes,
+                           args.confirm_seed, args.workers):
+            print(f"confirm on seeds {args.confirm_seed}..{last}: {row['spec']}: start {row['start']:.3f}, "
+                  f"chosen {row['chosen']:.3f} (chosen alone succeeds in {row['won']}, the start alone "
+                  f"in {row['lost']}; exact McNemar p = {row['p']:.3f})", flush=True)
     return best
 
 

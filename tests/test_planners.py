@@ -450,3 +450,19 @@ def test_tune_mpc_workers_give_the_figures_of_one_process():
 
     p = MpcParams(safety_margin=0.2)
     assert score(["mpc:none"], "eth", p, 6, 10_000, workers=2) == score(["mpc:none"], "eth", p, 6, 10_000)
+
+
+@pytest.mark.usefixtures("real_data")
+def test_tune_mpc_confirmation_is_paired_and_agrees_with_the_scores():
+    """``confirm``: the same settings on both sides differ in no episode (p = 1); other settings
+    give the success rates ``score`` gives on the same seeds."""
+    from agents.tune_mpc import confirm, score
+
+    same = confirm(["mpc:none"], "eth", MpcParams(), MpcParams(), 5, 20_000)
+    assert same == [{"spec": "mpc:none", "start": same[0]["start"], "chosen": same[0]["start"],
+                     "won": 0, "lost": 0, "p": 1.0}]
+    wide = MpcParams(safety_margin=0.4)
+    row = confirm(["mpc:none"], "eth", MpcParams(), wide, 5, 20_000)[0]
+    assert row["start"] == score(["mpc:none"], "eth", MpcParams(), 5, 20_000)[0]
+    assert row["chosen"] == score(["mpc:none"], "eth", wide, 5, 20_000)[0]
+    assert row["chosen"] - row["start"] == pytest.approx((row["won"] - row["lost"]) / 5)
