@@ -49,7 +49,7 @@ class HardStarts(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
 
 def load_hard_seeds(path: str | Path) -> list[int]:
-    """The seeds of a JSON file written by :func:`main` (``{"seeds": [...], ...}``)."""
+    """The seeds of a JSON file written by ``agents/hard_seeds.py`` (``{"seeds": [...], ...}``)."""
     data = json.loads(Path(path).read_text())
     seeds = data.get("seeds") if isinstance(data, dict) else None
     if not isinstance(seeds, list) or not all(isinstance(s, int) and s >= 0 for s in seeds):

@@ -7,7 +7,8 @@ For each setting in turn, every value of its grid is tried with the others held 
 best; the value with the highest mean success over ``--policies`` (fewest collisions breaking
 ties) is kept. Episode i is ``reset(seed=seed + i, options={"window": "train"})``; the seeds start
 at 10,000, disjoint from the evaluation's. Prints one line per trial and the chosen settings.
-``--workers N`` splits each trial's episodes over N processes (the same figures).
+``--ray`` (``--num-cpus N``) runs each trial's episodes as Ray tasks, as ``evaluate.py --ray``
+does (the same figures).
 
 The chosen value is the best of many trials on the same episodes, so its gain is biased upward:
 confirm it on other episodes before relying on it: ``--confirm-episodes N`` compares the start
@@ -20,7 +21,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import multiprocessing
+import functools
 from typing import Any
 
 from agents.evaluate import SCENE_IDS, build
@@ -38,9 +39,11 @@ GRID: dict[str, tuple[Any, ...]] = {
 }
 
 
-def _episodes(job: tuple[str, str, MpcParams, list[int]]) -> list[dict[str, float]]:
+CHUNK_EPISODES = 100  #: episodes per Ray task with ``--ray``
+
+
+def _episodes(spec: str, scene: str, seeds: list[int], params: MpcParams) -> list[dict[str, float]]:
     """Episode metrics of one spec with ``params`` on the training windows of ``seeds``."""
-    spec, scene, params, seeds = job
     env, policy = build(spec, scene)
     cfg = env.unwrapped.cfg
     policy.planner = MpcPlanner(params, cfg.robot.radius, cfg.pedestrian_radius, cfg.robot.max_speed)
@@ -49,31 +52,28 @@ def _episodes(job: tuple[str, str, MpcParams, list[int]]) -> list[dict[str, floa
     return results
 
 
-def outcomes(specs: list[str], scene: str, params: MpcParams, seeds: list[int],
-             workers: int = 1) -> list[list[dict[str, float]]]:
-    """Per spec, the episode metrics with ``params`` on the training windows of ``seeds`` (in
-    seed order); ``workers`` > 1 splits the episodes over that many processes (the same
-    episodes, so the same figures as one process)."""
-    jobs = [(spec, scene, params, seeds[i::workers]) for spec in specs for i in range(workers)]
-    if workers > 1:
-        with multiprocessing.get_context("spawn").Pool(workers) as pool:
-            parts = pool.map(_episodes, jobs)
-    else:
-        parts = [_episodes(job) for job in jobs]
-    out = []
-    for k in range(len(specs)):
-        by_seed = {seed: r for i, part in enumerate(parts[k * workers:(k + 1) * workers])
-                   for seed, r in zip(seeds[i::workers], part, strict=True)}
-        out.append([by_seed[seed] for seed in seeds])
-    return out
+def outcomes(specs: list[str], scene: str, params: MpcParams, seed: int, episodes: int,
+             use_ray: bool = False) -> list[list[dict[str, float]]]:
+    """Per spec, the episode metrics with ``params`` on the training windows of seeds ``seed ..
+    seed + episodes - 1``, in seed order; ``use_ray``: chunks of the episodes as Ray tasks
+    (:func:`agents.ray_tasks.shard_episodes`, the same figures as one process)."""
+    if not use_ray:
+        return [_episodes(spec, scene, list(range(seed, seed + episodes)), params) for spec in specs]
+    from agents import tune_mpc as this  # by module name, also when run as a script (picklable)
+    from agents.ray_tasks import shard_episodes
+
+    run = functools.partial(this._episodes, params=params)
+    done = shard_episodes([(scene, spec) for spec in specs], seed, episodes, CHUNK_EPISODES, run,
+                          progress=False)
+    return [done[scene, spec][0] for spec in specs]
 
 
 def score(specs: list[str], scene: str, params: MpcParams, episodes: int, seed: int,
-          workers: int = 1) -> tuple[float, float]:
+          use_ray: bool = False) -> tuple[float, float]:
     """(mean success, mean collision) of ``specs`` with ``params`` on the training windows of
-    seeds ``seed .. seed + episodes - 1`` (``workers``: as :func:`outcomes`)."""
+    seeds ``seed .. seed + episodes - 1`` (``use_ray``: as :func:`outcomes`)."""
     success = collision = 0.0
-    per_spec = outcomes(specs, scene, params, list(range(seed, seed + episodes)), workers)
+    per_spec = outcomes(specs, scene, params, seed, episodes, use_ray)
     for results in per_spec:
         s = summarize(results)
         success += s["success"] / len(specs)
@@ -82,14 +82,13 @@ def score(specs: list[str], scene: str, params: MpcParams, episodes: int, seed: 
 
 
 def confirm(specs: list[str], scene: str, start: MpcParams, chosen: MpcParams, episodes: int,
-            seed: int, workers: int = 1) -> list[dict[str, float]]:
+            seed: int, use_ray: bool = False) -> list[dict[str, float]]:
     """Per spec, ``start`` against ``chosen`` on other training episodes than the search's:
     success rates, the episodes only the chosen / only the start succeeds in, exact McNemar p."""
     from agents.compare import mcnemar_exact
 
-    seeds = list(range(seed, seed + episodes))
-    a = outcomes(specs, scene, start, seeds, workers)
-    b = outcomes(specs, scene, chosen, seeds, workers)
+    a = outcomes(specs, scene, start, seed, episodes, use_ray)
+    b = outcomes(specs, scene, chosen, seed, episodes, use_ray)
     rows = []
     for spec, ra, rb in zip(specs, a, b, strict=True):
         xa, xb = [int(r["success"]) for r in ra], [int(r["success"]) for r in rb]
@@ -106,7 +105,9 @@ def main(argv: list[str] | None = None) -> MpcParams:
     ap.add_argument("--seed", type=int, default=10_000)
     ap.add_argument("--policies", nargs="+", default=["mpc:constant_velocity", "mpc:social_implicit"])
     ap.add_argument("--rounds", type=int, default=1)
-    ap.add_argument("--workers", type=int, default=1, help="processes the episodes are split over")
+    ap.add_argument("--ray", action="store_true",
+                    help=f"run each trial's episodes as Ray tasks of {CHUNK_EPISODES} (same figures)")
+    ap.add_argument("--num-cpus", type=int, default=None, help="--ray, local Ray: CPUs (default all)")
     ap.add_argument("--confirm-episodes", type=int, default=0,
                     help="then compare the start and the chosen settings on this many other "
                     "training episodes (paired; 0: skip)")
@@ -115,8 +116,12 @@ def main(argv: list[str] | None = None) -> MpcParams:
     if args.confirm_episodes and args.confirm_seed < args.seed + args.episodes and \
             args.confirm_seed + args.confirm_episodes > args.seed:
         raise SystemExit("--confirm-seed: the confirmation episodes overlap the search's")
+    if args.ray:
+        from agents.ray_tasks import init_ray
+
+        init_ray(None, args.num_cpus)
     best = MpcParams()
-    best_score = score(args.policies, args.scene, best, args.episodes, args.seed, args.workers)
+    best_score = score(args.policies, args.scene, best, args.episodes, args.seed, args.ray)
     print(f"start {best} -> success {best_score[0]:.3f} collision {best_score[1]:.3f}", flush=True)
     for _ in range(args.rounds):
         for key, values in GRID.items():
@@ -124,7 +129,7 @@ def main(argv: list[str] | None = None) -> MpcParams:
                 if getattr(best, key) == value:
                     continue
                 trial = dataclasses.replace(best, **{key: value})
-                s = score(args.policies, args.scene, trial, args.episodes, args.seed, args.workers)
+                s = score(args.policies, args.scene, trial, args.episodes, args.seed, args.ray)
                 print(f"{key}={value}: success {s[0]:.3f} collision {s[1]:.3f}", flush=True)
                 if (s[0], -s[1]) > (best_score[0], -best_score[1]):
                     best, best_score = trial, s
@@ -133,7 +138,7 @@ def main(argv: list[str] | None = None) -> MpcParams:
     if args.confirm_episodes:
         last = args.confirm_seed + args.confirm_episodes - 1
         for row in confirm(args.policies, args.scene, MpcParams(), best, args.confirm_episodes,
-                           args.confirm_seed, args.workers):
+                           args.confirm_seed, args.ray):
             print(f"confirm on seeds {args.confirm_seed}..{last}: {row['spec']}: start {row['start']:.3f}, "
                   f"chosen {row['chosen']:.3f} (chosen alone succeeds in {row['won']}, the start alone "
                   f"in {row['lost']}; exact McNemar p = {row['p']:.3f})", flush=True)

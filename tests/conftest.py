@@ -26,6 +26,17 @@ def real_data() -> None:
         pytest.skip(f"real data not available: {err}")
 
 
+@pytest.fixture(scope="module")
+def local_ray():  # noqa: ANN201
+    """One local Ray with 2 CPUs for the module (starting Ray costs seconds)."""
+    ray = pytest.importorskip("ray")
+    from agents.ray_tasks import init_ray
+
+    init_ray(None, 2)
+    yield ray
+    ray.shutdown()
+
+
 def _check_wrapped_env(env: object) -> None:
     """Gymnasium's and SB3's env checkers with warnings as errors, on an env under wrappers
     (gymnasium's remark that the checked env is a wrapper is no failure)."""

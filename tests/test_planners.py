@@ -443,13 +443,18 @@ def test_evaluate_on_the_training_windows(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.usefixtures("real_data")
-def test_tune_mpc_workers_give_the_figures_of_one_process():
-    """``tune_mpc --workers 2`` splits the same episodes over processes: the same figures."""
-    from agents.tune_mpc import score
+@pytest.mark.usefixtures("real_data", "local_ray")
+def test_tune_mpc_on_ray_gives_the_figures_of_one_process(monkeypatch):
+    """``tune_mpc --ray`` runs the same episodes as Ray tasks (here 3 chunks of 2): the same
+    episodes in seed order, so the same figures."""
+    from agents import tune_mpc
+    from agents.tune_mpc import outcomes, score
 
+    monkeypatch.setattr(tune_mpc, "CHUNK_EPISODES", 2)
     p = MpcParams(safety_margin=0.2)
-    assert score(["mpc:none"], "eth", p, 6, 10_000, workers=2) == score(["mpc:none"], "eth", p, 6, 10_000)
+    serial = outcomes(["mpc:none"], "eth", p, 10_000, 6)
+    assert outcomes(["mpc:none"], "eth", p, 10_000, 6, use_ray=True) == serial
+    assert score(["mpc:none"], "eth", p, 6, 10_000, use_ray=True) == score(["mpc:none"], "eth", p, 6, 10_000)
 
 
 @pytest.mark.usefixtures("real_data")

@@ -19,17 +19,6 @@ TINY = ["--timesteps", "256", "--table-episodes", "2", "--eval-episodes", "2", "
         "--num-cpus", "2", "--no-progress"]
 
 
-@pytest.fixture(scope="module")
-def local_ray() -> Any:
-    """One local Ray with 2 CPUs for the module (starting Ray costs seconds)."""
-    ray = pytest.importorskip("ray")
-    from agents.ray_tasks import init_ray
-
-    init_ray(None, 2)
-    yield ray
-    ray.shutdown()
-
-
 # --- pure parts ---------------------------------------------------------------------------------
 def test_chunks_cover_the_seeds_in_order() -> None:
     from agents.ray_tasks import chunks
