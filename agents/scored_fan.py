@@ -33,6 +33,7 @@ from stable_baselines3.common.policies import BasePolicy, MultiInputActorCriticP
 from torch import nn
 
 from agents.planner_costs import COST_FEATURES, COSTS_KEY
+from agents.planners import MpcParams
 
 Tensors3 = tuple[torch.Tensor, torch.Tensor, torch.Tensor]  #: actions or values, log probs, ...
 
@@ -40,6 +41,20 @@ Tensors3 = tuple[torch.Tensor, torch.Tensor, torch.Tensor]  #: actions or values
 #: the MPC's fallback pick (above any score difference: progress + 8 risk spans at most 9 x 4)
 INIT_WEIGHTS = {"progress": -4.0, "risk": -32.0, "feasible": 12.0, "chosen": 3.0, "fallback": 40.0}
 WEIGHT_SCALE = 20.0
+
+
+def init_weights_for_planner(init_weights: dict[str, float] | None,
+                             planner: dict[str, Any] | None) -> dict[str, float]:
+    """The initial w for a pipeline whose MPC has the ``planner`` settings (``--planner-set``).
+
+    ``init_weights`` (default :data:`INIT_WEIGHTS`) are written for the default MPC, whose risk
+    weighs ``MpcParams().risk_weight`` times the progress; a ``risk_weight`` setting rescales the
+    risk weight by the same factor, so that the untrained policy is still the MPC it plans with.
+    """
+    weights = dict(INIT_WEIGHTS if init_weights is None else init_weights)
+    if planner and "risk_weight" in planner and "risk" in weights:
+        weights["risk"] = weights["risk"] * float(planner["risk_weight"]) / MpcParams().risk_weight
+    return weights
 
 
 class PlannerScoredFanPolicy(MultiInputActorCriticPolicy):

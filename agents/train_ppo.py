@@ -51,6 +51,7 @@ from agents.common import (
 from agents.fan_actions import ACTION_MODES
 from agents.hard_starts import load_hard_seeds
 from agents.imitation import EXPERTS, PretrainConfig
+from agents.scored_fan import init_weights_for_planner
 
 HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
 EVAL_SEED = 1_000_000  # evaluation-callback episode seeds (disjoint from evaluate.py's 0..N-1)
@@ -307,7 +308,7 @@ def main(argv: list[str] | None = None) -> Path:
         "eval_seed": EVAL_SEED,
         "policy": SCORED_POLICY if planner_costs else hp["policy"],
         "hyperparams": ppo_kwargs,
-        "scored_fan": dict(hp.get("scored_fan") or {}) if planner_costs else None,
+        "scored_fan": scored_fan_settings(hp, pipeline) if planner_costs else None,
         "pretrain": dataclasses.asdict(pretrain_cfg) if pretrain_cfg else None,
         # the clouds an mpc expert of a policy without forecasts planned on (expert_pipeline)
         "expert_forecaster_weights": (
@@ -420,6 +421,15 @@ def main(argv: list[str] | None = None) -> Path:
 
     plot_run(out, f"{env_id}, predictor {args.predictor}, seed {args.seed}")
     return out
+
+
+def scored_fan_settings(hp: dict[str, Any], pipeline: dict[str, Any]) -> dict[str, Any]:
+    """The planner-scored head's settings: ``ppo.yml``'s ``scored_fan`` entry, with its initial
+    weights matched to the pipeline's planner settings (a ``risk_weight`` rescales the risk's)."""
+    settings = dict(hp.get("scored_fan") or {})
+    if pipeline.get("planner"):
+        settings["init_weights"] = init_weights_for_planner(settings.get("init_weights"), pipeline["planner"])
+    return settings
 
 
 def pretrain_config(hp: dict[str, Any], args: argparse.Namespace) -> PretrainConfig | None:

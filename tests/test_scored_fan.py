@@ -14,7 +14,7 @@ from agents.common import make_env, pipeline_for
 from agents.fan_actions import fan_actions
 from agents.planner_costs import CHOICE_KEY, COST_FEATURES, COSTS_KEY, PlannerCosts, cost_features
 from agents.planners.mpc import MpcParams, MpcPlanner
-from agents.scored_fan import INIT_WEIGHTS, WEIGHT_SCALE, PlannerScoredFanPolicy
+from agents.scored_fan import INIT_WEIGHTS, WEIGHT_SCALE, PlannerScoredFanPolicy, init_weights_for_planner
 
 CHOSEN = COST_FEATURES.index("chosen")
 
@@ -186,6 +186,34 @@ def test_untrained_scored_policy_is_the_mpc() -> None:
     assert policy.weight_scale * stored == pytest.approx(INIT_WEIGHTS["chosen"])
     kwargs = policy._get_constructor_parameters()
     assert kwargs["init_weights"] == INIT_WEIGHTS and kwargs["weight_scale"] == policy.weight_scale
+
+
+def test_initial_weights_follow_the_planners_risk_weight() -> None:
+    """With ``--planner-set risk_weight=2`` the initial score is -4 x (progress + 2 risk), i.e.
+    -4 x the MPC's own score with that setting, for every candidate of a known encounter."""
+    assert init_weights_for_planner(None, None) == INIT_WEIGHTS
+    assert init_weights_for_planner(None, {"safety_margin": 0.2}) == INIT_WEIGHTS
+    w = init_weights_for_planner(None, {"risk_weight": 2.0})
+    assert w["risk"] == pytest.approx(-8.0) and w["progress"] == INIT_WEIGHTS["progress"]
+    assert {k: v for k, v in w.items() if k != "risk"} == {
+        k: v for k, v in INIT_WEIGHTS.items() if k != "risk"}
+    p = MpcParams(risk_weight=2.0)
+    planner = MpcPlanner(p, robot_radius=0.3, pedestrian_radius=0.3, max_speed=1.0)
+    knots = np.broadcast_to(np.array([1.5, 0.2]), (1, p.horizon_steps + 1, 4, 2)).copy()
+    planner.plan(np.array([5.0, 0.0]), knots, np.ones((1, p.horizon_steps + 1), dtype=bool))
+    x = cost_features(planner.last_scores, planner.last_choice, planner.horizon)
+    progress, risk = (x[:, COST_FEATURES.index(k)] for k in ("progress", "risk"))
+    score = w["progress"] * progress + w["risk"] * risk
+    assert np.ptp(planner.last_scores["risk"]) > 0  # the risk term matters in this encounter
+    np.testing.assert_allclose(score, -4.0 * planner.last_scores["score"], rtol=1e-5, atol=1e-5)
+    from agents.train_ppo import scored_fan_settings
+
+    hp = {"scored_fan": {"init_weights": INIT_WEIGHTS, "weight_scale": WEIGHT_SCALE}}
+    tuned = scored_fan_settings(hp, pipeline_for("none", actions="fan", planner_costs=True,
+                                                 planner={"risk_weight": 2.0}))
+    assert tuned == {"init_weights": w, "weight_scale": WEIGHT_SCALE}
+    plain = scored_fan_settings(hp, pipeline_for("none", actions="fan", planner_costs=True))
+    assert plain == hp["scored_fan"]
 
 
 def test_scored_policy_refuses_what_it_cannot_score() -> None:
