@@ -8,6 +8,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 RATE_KEYS = ("success", "collision", "timeout", "out_of_bounds")
 # who caused the collision (crowdenv.envs.attribution): shares of all episodes
@@ -40,18 +41,24 @@ def run_episodes(
     env: gym.Env, policy: Any, seeds: Iterable[int], window: str = "eval"
 ) -> list[dict[str, float]]:
     """One episode per seed (``reset(seed=s, options={"window": window})``), deterministic
-    actions from ``policy.predict``; returns each episode's ``info["episode_metrics"]``."""
+    actions from ``policy.predict``; returns each episode's ``info["episode_metrics"]``.
+
+    The episodes run with one BLAS thread, as in a Ray worker (Ray sets ``OMP_NUM_THREADS=1``):
+    on some CPUs (an AVX2 AMD EPYC, OpenBLAS's Haswell kernels) numpy's OpenBLAS rounds float32
+    products differently with more threads, so the figures would depend on the core count and
+    on whether ``--ray`` ran them."""
     results = []
-    for seed in seeds:
-        obs, _ = env.reset(seed=int(seed), options={"window": window})
-        state, start = None, np.ones((1,), dtype=bool)
-        while True:
-            action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
-            start = np.zeros((1,), dtype=bool)
-            obs, _, terminated, truncated, info = env.step(action)
-            if terminated or truncated:
-                results.append(dict(info["episode_metrics"]))
-                break
+    with threadpool_limits(limits=1, user_api="blas"):
+        for seed in seeds:
+            obs, _ = env.reset(seed=int(seed), options={"window": window})
+            state, start = None, np.ones((1,), dtype=bool)
+            while True:
+                action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+                start = np.zeros((1,), dtype=bool)
+                obs, _, terminated, truncated, info = env.step(action)
+                if terminated or truncated:
+                    results.append(dict(info["episode_metrics"]))
+                    break
     return results
 
 
