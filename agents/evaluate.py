@@ -10,7 +10,9 @@ observation's forecast clouds, with those ``MpcParams`` settings;
 forecaster = an env ``predictor.type``: ``social_implicit`` (optional folder of ``<scene>.pt``
 weights, e.g. an earlier stage's), ``official``, ``constant_velocity`` (optional noise [m/s],
 e.g. ``mpc:constant_velocity:0``), ``static``, ``ground_truth``; or
-``none``: the observed velocities extrapolated), and PPO policy folders (``model.zip`` +
+``none``: the observed velocities extrapolated; or a diagnostic oracle, ``truth_short`` /
+``truth_full``: Social-Implicit, except that people observed for 1-7 frames / all 8 frames get
+their recorded future, ``predictor.truth_for_observed``), and PPO policy folders (``model.zip`` +
 ``config.yml`` holding the observation pipeline it was
 trained with; a training run folder works too: its ``best_model.zip`` is used, with a note on
 stderr). By default: both
@@ -54,7 +56,10 @@ DEFAULT_POLICIES = (
     "stand_still", "goal", "orca", "mpc:social_implicit", "mpc:constant_velocity", "mpc:ground_truth",
     "mpc:none", "privileged",
 )
-MPC_FORECASTERS = ("social_implicit", "official", "constant_velocity", "static", "ground_truth", "none")
+#: diagnostic oracles: Social-Implicit, with the recorded future for people observed this many frames
+TRUTH_FOR_OBSERVED = {"truth_short": tuple(range(1, 8)), "truth_full": (8,)}
+MPC_FORECASTERS = ("social_implicit", "official", "constant_velocity", "static", "ground_truth", "none",
+                   *TRUTH_FOR_OBSERVED)
 #: the row every other row of a scene is paired with (exact McNemar) in the markdown table
 REFERENCE_SPEC = "mpc:constant_velocity"
 SCENE_IDS = SCENE_ENV_IDS
@@ -89,6 +94,10 @@ def mpc_predictor(spec: str, scene: str | None = None) -> dict[str, Any]:
     if parts[0] != "mpc" or len(parts) not in (2, 3) or parts[1] not in MPC_FORECASTERS:
         raise ValueError(f"policy {spec!r}: expected mpc:<forecaster>[:<noise_std>|:<weights folder>] "
                          f"with forecaster one of {MPC_FORECASTERS}")
+    if parts[1] in TRUTH_FOR_OBSERVED:
+        if len(parts) == 3:
+            raise ValueError(f"policy {spec!r}: {parts[1]} takes no option")
+        return {"type": "social_implicit", "truth_for_observed": list(TRUTH_FOR_OBSERVED[parts[1]])}
     override: dict[str, Any] = {"type": parts[1]}
     if len(parts) == 3 and parts[1] == "social_implicit":
         folder = Path(parts[2])
@@ -138,8 +147,11 @@ def policy_label(spec: str) -> str:
         return "privileged (upper bound)"
     if spec.startswith("mpc:"):
         p, option = mpc_predictor(spec), spec.partition("@")[0].split(":")[2:]
+        told = p.get("truth_for_observed")
         extra = (f", noise {p['noise_std']:g} m/s" if "noise_std" in p
-                 else f", weights {option[0]}" if option else "")
+                 else f", weights {option[0]}" if option
+                 else f", true futures for people seen {told[0]}-{told[-1]} frames" if told and len(told) > 1
+                 else f", true futures for people seen {told[0]} frames" if told else "")
         extra += "".join(f", {k} {v}" for k, v in mpc_settings(spec).items())
         return f"MPC ({p['type']}{extra})"
     from agents.train_ppo import load_hyperparams

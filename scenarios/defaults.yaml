@@ -47,6 +47,8 @@ predictor:
                             # predictor/weights/<scene>.pt (trained with the scene held out)
   memoise: false            # training speed: the replay repeats, so reuse the first draw for a
                             # repeated input (each step's S samples then fixed for the whole run)
+  truth_for_observed: []    # diagnostic oracle: people observed for these frame counts (1..8)
+                            # get their recorded future instead of the forecast
 pedestrians:
   model: replay             # replay: the recorded tracks exactly; reactive: pedestrians near the
                             # robot avoid it (sampled velocity obstacles, RVO penalty) and rejoin

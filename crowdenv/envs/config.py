@@ -104,6 +104,9 @@ class PredictorConfig:
     summary: bool  # add per-step mean and covariance of the samples to the observation
     weights: str  # social_implicit: a weights file (.pt); "" = the shipped weights of the scene
     memoise: bool  # reuse the first draw for a repeated input (a training-speed option)
+    # a diagnostic oracle: pedestrians observed for one of these frame counts (1..8) get their
+    # recorded future instead of the forecast (every sample); () = off
+    truth_for_observed: tuple[int, ...]
 
 
 @dataclass(frozen=True)
@@ -347,6 +350,13 @@ def validate(cfg: ScenarioConfig) -> None:
         raise ValueError("predictor.horizon: must be >= 1")
     if not cfg.predictor.noise_std >= 0:
         raise ValueError(f"predictor.noise_std: must be >= 0 [m/s], got {cfg.predictor.noise_std}")
+    bad = [n for n in cfg.predictor.truth_for_observed if not 1 <= n <= obs.history_steps]
+    if bad:
+        raise ValueError(f"predictor.truth_for_observed: frame counts must be in 1..{obs.history_steps}, "
+                         f"got {bad}")
+    if cfg.predictor.truth_for_observed and cfg.predictor.type in ("ground_truth", "none"):
+        raise ValueError("predictor.truth_for_observed: needs a forecaster to replace "
+                         f"(predictor.type is {cfg.predictor.type!r})")
     if cfg.predictor.weights and cfg.predictor.type != "social_implicit":
         raise ValueError("predictor.weights: only social_implicit loads a weights file")
     if cfg.predictor.type in ("social_implicit", "official") and (

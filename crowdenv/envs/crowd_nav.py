@@ -406,6 +406,12 @@ class CrowdNavEnv(gym.Env):
             hist, observed = self._forecaster_inputs(columns, k)
             self._forecast = self.forecaster.predict(
                 hist, p.num_samples, self._forecast_rng, observed=observed)
+            if p.truth_for_observed:  # the diagnostic oracle (predictor.truth_for_observed)
+                told = np.isin(observed, p.truth_for_observed)
+                if told.any():
+                    self._forecast = np.array(self._forecast)  # the memo's arrays are read-only
+                    self._forecast[told] = GroundTruthForecaster(p.horizon).from_replay(
+                        replay, columns[told], k, p.num_samples)
         else:
             self._forecast = np.zeros((0, p.horizon, p.num_samples, 2), dtype=np.float32)
 
