@@ -147,11 +147,11 @@ def policy_label(spec: str) -> str:
         return "privileged (upper bound)"
     if spec.startswith("mpc:"):
         p, option = mpc_predictor(spec), spec.partition("@")[0].split(":")[2:]
-        told = p.get("truth_for_observed")
+        told = p.get("truth_for_observed")  # a run of frame counts (TRUTH_FOR_OBSERVED)
+        frames = told and (f"{told[0]}" if len(told) == 1 else f"{told[0]}-{told[-1]}")
         extra = (f", noise {p['noise_std']:g} m/s" if "noise_std" in p
                  else f", weights {option[0]}" if option
-                 else f", true futures for people seen {told[0]}-{told[-1]} frames" if told and len(told) > 1
-                 else f", true futures for people seen {told[0]} frames" if told else "")
+                 else f", true futures for people seen {frames} frames" if told else "")
         extra += "".join(f", {k} {v}" for k, v in mpc_settings(spec).items())
         return f"MPC ({p['type']}{extra})"
     from agents.train_ppo import load_hyperparams

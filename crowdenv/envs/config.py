@@ -23,6 +23,7 @@ import yaml
 
 from crowdenv.data.catalog import SCENE_RECORDINGS
 from crowdenv.data.trajectories import ANNOTATION_DT
+from predictor.history import OBS_LEN
 
 SCENARIO_PACKAGE = "crowdenv.scenarios"  #: where the scenario YAML files are shipped
 DEFAULTS_FILE = "defaults.yaml"
@@ -350,10 +351,9 @@ def validate(cfg: ScenarioConfig) -> None:
         raise ValueError("predictor.horizon: must be >= 1")
     if not cfg.predictor.noise_std >= 0:
         raise ValueError(f"predictor.noise_std: must be >= 0 [m/s], got {cfg.predictor.noise_std}")
-    bad = [n for n in cfg.predictor.truth_for_observed if not 1 <= n <= obs.history_steps]
+    bad = [n for n in cfg.predictor.truth_for_observed if not 1 <= n <= OBS_LEN]
     if bad:
-        raise ValueError(f"predictor.truth_for_observed: frame counts must be in 1..{obs.history_steps}, "
-                         f"got {bad}")
+        raise ValueError(f"predictor.truth_for_observed: frame counts must be in 1..{OBS_LEN}, got {bad}")
     if cfg.predictor.truth_for_observed and cfg.predictor.type in ("ground_truth", "none"):
         raise ValueError("predictor.truth_for_observed: needs a forecaster to replace "
                          f"(predictor.type is {cfg.predictor.type!r})")
