@@ -15,7 +15,9 @@ e.g. ``mpc:constant_velocity:0``), ``static``, ``ground_truth``; or
 their recorded future, ``predictor.truth_for_observed``), and PPO policy folders (``model.zip`` +
 ``config.yml`` holding the observation pipeline it was
 trained with; a training run folder works too: its ``best_model.zip`` is used, with a note on
-stderr). By default: both
+stderr). A Social-Implicit PPO folder followed by ``@truth_short`` or ``@truth_full`` runs with
+that oracle in its observation (the policy unchanged: what it would gain from better forecasts
+of those people). By default: both
 baselines on every scene and every folder under ``agents/policies/`` on its own scene.
 
 Episode ``i`` uses ``reset(seed=seed + i, options={"window": "eval"})`` for every policy, so all
@@ -70,6 +72,16 @@ FAULT_COLUMNS = (("robot fault", "collision_robot_fault"), ("ped fault", "collis
 SOCIAL_COLUMNS = (("SPL", "spl", 2), ("min TTC [s]", "min_ttc", 2),
                   ("irregularity [rad/m]", "path_irregularity", 2), ("jerk [m/s³]", "jerk", 1),
                   ("space compl.", "space_compliance", 2))
+
+
+def folder_spec(spec: str) -> tuple[Path, str | None]:
+    """(folder, oracle) of a PPO spec ``<folder>[@truth_short|@truth_full]``; ``ValueError`` for
+    another suffix."""
+    path, sep, oracle = spec.partition("@")
+    if sep and oracle not in TRUTH_FOR_OBSERVED:
+        raise ValueError(f"policy {spec!r}: after '@' a PPO folder takes one of "
+                         f"{tuple(TRUTH_FOR_OBSERVED)}, got {oracle!r}")
+    return Path(path), oracle if sep else None
 
 
 def is_builtin(spec: str) -> bool:
@@ -135,6 +147,12 @@ def _folder_model(folder: Path) -> Path:
     raise FileNotFoundError(f"{folder}: no model.zip, best_model.zip or final_model.zip")
 
 
+def oracle_note(counts: Any) -> str:
+    """Label words of an oracle over a run of observed-frame ``counts`` (TRUTH_FOR_OBSERVED)."""
+    frames = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+    return f"true futures for people seen {frames} frames"
+
+
 def policy_label(spec: str) -> str:
     """Row label of a policy spec."""
     if spec == "goal":
@@ -148,15 +166,15 @@ def policy_label(spec: str) -> str:
     if spec.startswith("mpc:"):
         p, option = mpc_predictor(spec), spec.partition("@")[0].split(":")[2:]
         told = p.get("truth_for_observed")  # a run of frame counts (TRUTH_FOR_OBSERVED)
-        frames = told and (f"{told[0]}" if len(told) == 1 else f"{told[0]}-{told[-1]}")
         extra = (f", noise {p['noise_std']:g} m/s" if "noise_std" in p
                  else f", weights {option[0]}" if option
-                 else f", true futures for people seen {frames} frames" if told else "")
+                 else f", {oracle_note(told)}" if told else "")
         extra += "".join(f", {k} {v}" for k, v in mpc_settings(spec).items())
         return f"MPC ({p['type']}{extra})"
     from agents.train_ppo import load_hyperparams
 
-    cfg = load_yaml(Path(spec) / "config.yml")
+    folder, oracle = folder_spec(spec)
+    cfg = load_yaml(folder / "config.yml")
     label = f"PPO ({cfg['pipeline']['predictor']['type']}, seed {cfg['seed']}"
     if cfg["pipeline"].get("residual"):
         label += ", residual"
@@ -174,6 +192,8 @@ def policy_label(spec: str) -> str:
             label += f" of {expert}"
     if int(cfg["timesteps"]) != int(load_hyperparams(cfg["env_id"])["n_timesteps"]):
         label += f", {int(cfg['timesteps']) // 1000}k steps"  # not the default budget
+    if oracle is not None:
+        label += f"; {oracle_note(TRUTH_FOR_OBSERVED[oracle])}"
     return label + ")"
 
 
@@ -181,7 +201,7 @@ def policy_scene(spec: str) -> str | None:
     """The scene a PPO folder was trained on (``None`` for baselines: any scene)."""
     if is_builtin(spec):
         return None
-    return str(load_yaml(Path(spec) / "config.yml")["scene"])
+    return str(load_yaml(folder_spec(spec)[0] / "config.yml")["scene"])
 
 
 def build(spec: str, scene: str, rerun: Any = None, pedestrians: str = "replay",
@@ -222,11 +242,14 @@ def build(spec: str, scene: str, rerun: Any = None, pedestrians: str = "replay",
         return env, MpcPolicy(env.unwrapped.cfg, params, source=source)
     from stable_baselines3 import PPO
 
-    folder = Path(spec)
+    folder, oracle = folder_spec(spec)
     cfg = load_yaml(folder / "config.yml")
     if cfg["scene"] != scene:
         raise ValueError(f"{folder}: trained on {cfg['scene']!r}, not {scene!r}")
     pipeline = cfg["pipeline"]
+    if oracle is not None and pipeline["predictor"]["type"] != "social_implicit":
+        raise ValueError(f"policy {spec!r}: @{oracle} needs a social_implicit policy, this one "
+                         f"observes {pipeline['predictor']['type']!r}")
     bundled = folder / "forecaster.pt"
     trained_with = cfg.get("forecaster_weights")
     now = weights_fingerprint(pipeline["predictor"]["type"], scene)
@@ -235,7 +258,10 @@ def build(spec: str, scene: str, rerun: Any = None, pedestrians: str = "replay",
               f"{str(trained_with.get('sha256'))[:12]}, the env now loads {str(now.get('sha256'))[:12]}",
               file=sys.stderr)
     weights = bundled if bundled.is_file() else None  # the forecaster this policy was trained with
-    env = gym.make(env_id, config=env_overrides(pipeline, forecaster_path=weights), **scenario)
+    config = env_overrides(pipeline, forecaster_path=weights)
+    if oracle is not None:
+        config["predictor"]["truth_for_observed"] = list(TRUTH_FOR_OBSERVED[oracle])
+    env = gym.make(env_id, config=config, **scenario)
     if rerun is not None:
         env = rerun(env)
     env = wrap_pipeline(env, pipeline)
@@ -487,9 +513,14 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
                 mpc_predictor(spec)
             except ValueError as e:
                 raise SystemExit(f"--policies: {e}") from None
-        elif not is_builtin(spec) and not (Path(spec) / "config.yml").is_file():
-            raise SystemExit(f"--policies: {spec!r} is neither a baseline/planner nor a folder "
-                             "with config.yml")
+        elif not is_builtin(spec):
+            try:
+                folder, _ = folder_spec(spec)
+            except ValueError as e:
+                raise SystemExit(f"--policies: {e}") from None
+            if not (folder / "config.yml").is_file():
+                raise SystemExit(f"--policies: {spec!r} is neither a baseline/planner nor a folder "
+                                 "with config.yml")
     start = time.perf_counter()
     log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     if args.ray:
@@ -523,7 +554,11 @@ def _arrivals(args: argparse.Namespace) -> dict[str, float]:
 
 
 def _relative(spec: str) -> str:
-    return portable(spec) if Path(spec).exists() else spec
+    if is_builtin(spec):
+        return spec
+    folder, oracle = folder_spec(spec)
+    path = portable(folder) if folder.exists() else str(folder)
+    return path if oracle is None else f"{path}@{oracle}"
 
 
 if __name__ == "__main__":

@@ -81,3 +81,42 @@ def test_the_oracle_planner_specs() -> None:
         "MPC (social_implicit, true futures for people seen 8 frames, safety_margin 0.2)")
     with pytest.raises(ValueError, match="takes no option"):
         mpc_predictor("mpc:truth_full:0.3")
+
+
+POLICY = "agents/policies/eth_social_implicit"  # a shipped Social-Implicit PPO folder
+
+
+def test_a_ppo_policy_with_the_oracle_in_its_observation() -> None:
+    """``<folder>@truth_full``: the same model and pipeline, the env told the oracle's counts;
+    its label and stored spec keep the suffix."""
+    from stable_baselines3 import PPO
+
+    from agents.evaluate import _relative, build, folder_spec, policy_scene
+
+    assert folder_spec(f"{POLICY}@truth_short")[1] == "truth_short"
+    assert folder_spec(POLICY)[1] is None
+    assert policy_scene(f"{POLICY}@truth_full") == "eth"
+    assert policy_label(f"{POLICY}@truth_full") == (
+        policy_label(POLICY)[:-1] + "; true futures for people seen 8 frames)")
+    assert _relative(f"{POLICY}@truth_short") == f"{POLICY}@truth_short"
+    env, model = build(f"{POLICY}@truth_full", "eth")
+    plain_env, plain_model = build(POLICY, "eth")
+    try:
+        assert isinstance(model, PPO)
+        assert env.unwrapped.cfg.predictor.truth_for_observed == (8,)
+        assert plain_env.unwrapped.cfg.predictor.truth_for_observed == ()
+        assert env.observation_space == plain_env.observation_space
+    finally:
+        env.close()
+        plain_env.close()
+
+
+@pytest.mark.parametrize(("spec", "message"), [
+    (f"{POLICY}@truth_always", "takes one of"),
+    ("agents/policies/eth_none@truth_full", "needs a social_implicit policy"),
+])
+def test_the_ppo_oracle_spec_is_checked(spec: str, message: str) -> None:
+    from agents.evaluate import build
+
+    with pytest.raises(ValueError, match=message):
+        build(spec, "eth")
