@@ -12,12 +12,13 @@ weights, e.g. an earlier stage's), ``official``, ``constant_velocity`` (optional
 e.g. ``mpc:constant_velocity:0``), ``static``, ``ground_truth``; or
 ``none``: the observed velocities extrapolated; or a diagnostic oracle, ``truth_short`` /
 ``truth_full``: Social-Implicit, except that people observed for 1-7 frames / all 8 frames get
-their recorded future, ``predictor.truth_for_observed``), and PPO policy folders (``model.zip`` +
-``config.yml`` holding the observation pipeline it was
-trained with; a training run folder works too: its ``best_model.zip`` is used, with a note on
-stderr). A Social-Implicit PPO folder followed by ``@truth_short`` or ``@truth_full`` runs with
-that oracle in its observation (the policy unchanged: what it would gain from better forecasts
-of those people). By default: both
+their recorded future, ``predictor.truth_for_observed``; option a weight w in [0, 1],
+``predictor.truth_weight``: their samples' errors scaled by 1 - w instead), and PPO policy
+folders (``model.zip`` + ``config.yml`` holding the observation pipeline it was trained with; a
+training run folder works too: its ``best_model.zip`` is used, with a note on stderr). A
+Social-Implicit PPO folder followed by ``@truth_short`` or ``@truth_full`` (optionally
+``:<weight>``) runs with that oracle in its observation (the policy unchanged: what it would
+gain from better forecasts of those people). By default: both
 baselines on every scene and every folder under ``agents/policies/`` on its own scene.
 
 Episode ``i`` uses ``reset(seed=seed + i, options={"window": "eval"})`` for every policy, so all
@@ -74,14 +75,41 @@ SOCIAL_COLUMNS = (("SPL", "spl", 2), ("min TTC [s]", "min_ttc", 2),
                   ("space compl.", "space_compliance", 2))
 
 
-def folder_spec(spec: str) -> tuple[Path, str | None]:
-    """(folder, oracle) of a PPO spec ``<folder>[@truth_short|@truth_full]``; ``ValueError`` for
-    another suffix."""
-    path, sep, oracle = spec.partition("@")
-    if sep and oracle not in TRUTH_FOR_OBSERVED:
+def oracle_override(name: str, option: str | None, spec: str) -> dict[str, Any]:
+    """The env ``predictor`` keys of the oracle ``name`` (:data:`TRUTH_FOR_OBSERVED`) with an
+    optional weight ``option`` in [0, 1] (``predictor.truth_weight``; default 1, the truth)."""
+    out: dict[str, Any] = {"truth_for_observed": list(TRUTH_FOR_OBSERVED[name])}
+    if option is not None:
+        try:
+            weight = float(option)
+        except ValueError:
+            raise ValueError(f"policy {spec!r}: {name}'s weight {option!r} is not a number") from None
+        if not 0.0 <= weight <= 1.0:
+            raise ValueError(f"policy {spec!r}: {name}'s weight must be in [0, 1], got {weight:g}")
+        out["truth_weight"] = weight
+    return out
+
+
+def oracle_note(override: dict[str, Any]) -> str:
+    """Label words of an oracle override (:func:`oracle_override`)."""
+    counts = override["truth_for_observed"]
+    frames = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+    weight = override.get("truth_weight", 1.0)
+    what = "true futures" if weight == 1.0 else f"forecast errors x{1.0 - weight:g}"
+    return f"{what} for people seen {frames} frames"
+
+
+def folder_spec(spec: str) -> tuple[Path, dict[str, Any] | None]:
+    """(folder, oracle override or None) of a PPO spec ``<folder>[@<oracle>[:<weight>]]``, oracle
+    one of :data:`TRUTH_FOR_OBSERVED`; ``ValueError`` for another suffix."""
+    path, sep, tail = spec.partition("@")
+    if not sep:
+        return Path(path), None
+    name, colon, option = tail.partition(":")
+    if name not in TRUTH_FOR_OBSERVED:
         raise ValueError(f"policy {spec!r}: after '@' a PPO folder takes one of "
-                         f"{tuple(TRUTH_FOR_OBSERVED)}, got {oracle!r}")
-    return Path(path), oracle if sep else None
+                         f"{tuple(TRUTH_FOR_OBSERVED)}[:<weight>], got {tail!r}")
+    return Path(path), oracle_override(name, option if colon else None, spec)
 
 
 def is_builtin(spec: str) -> bool:
@@ -107,9 +135,8 @@ def mpc_predictor(spec: str, scene: str | None = None) -> dict[str, Any]:
         raise ValueError(f"policy {spec!r}: expected mpc:<forecaster>[:<noise_std>|:<weights folder>] "
                          f"with forecaster one of {MPC_FORECASTERS}")
     if parts[1] in TRUTH_FOR_OBSERVED:
-        if len(parts) == 3:
-            raise ValueError(f"policy {spec!r}: {parts[1]} takes no option")
-        return {"type": "social_implicit", "truth_for_observed": list(TRUTH_FOR_OBSERVED[parts[1]])}
+        return {"type": "social_implicit",
+                **oracle_override(parts[1], parts[2] if len(parts) == 3 else None, spec)}
     override: dict[str, Any] = {"type": parts[1]}
     if len(parts) == 3 and parts[1] == "social_implicit":
         folder = Path(parts[2])
@@ -147,12 +174,6 @@ def _folder_model(folder: Path) -> Path:
     raise FileNotFoundError(f"{folder}: no model.zip, best_model.zip or final_model.zip")
 
 
-def oracle_note(counts: Any) -> str:
-    """Label words of an oracle over a run of observed-frame ``counts`` (TRUTH_FOR_OBSERVED)."""
-    frames = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
-    return f"true futures for people seen {frames} frames"
-
-
 def policy_label(spec: str) -> str:
     """Row label of a policy spec."""
     if spec == "goal":
@@ -165,10 +186,9 @@ def policy_label(spec: str) -> str:
         return "privileged (upper bound)"
     if spec.startswith("mpc:"):
         p, option = mpc_predictor(spec), spec.partition("@")[0].split(":")[2:]
-        told = p.get("truth_for_observed")  # a run of frame counts (TRUTH_FOR_OBSERVED)
-        extra = (f", noise {p['noise_std']:g} m/s" if "noise_std" in p
-                 else f", weights {option[0]}" if option
-                 else f", {oracle_note(told)}" if told else "")
+        extra = (f", {oracle_note(p)}" if "truth_for_observed" in p
+                 else f", noise {p['noise_std']:g} m/s" if "noise_std" in p
+                 else f", weights {option[0]}" if option else "")
         extra += "".join(f", {k} {v}" for k, v in mpc_settings(spec).items())
         return f"MPC ({p['type']}{extra})"
     from agents.train_ppo import load_hyperparams
@@ -193,7 +213,7 @@ def policy_label(spec: str) -> str:
     if int(cfg["timesteps"]) != int(load_hyperparams(cfg["env_id"])["n_timesteps"]):
         label += f", {int(cfg['timesteps']) // 1000}k steps"  # not the default budget
     if oracle is not None:
-        label += f"; {oracle_note(TRUTH_FOR_OBSERVED[oracle])}"
+        label += f"; {oracle_note(oracle)}"
     return label + ")"
 
 
@@ -248,7 +268,7 @@ def build(spec: str, scene: str, rerun: Any = None, pedestrians: str = "replay",
         raise ValueError(f"{folder}: trained on {cfg['scene']!r}, not {scene!r}")
     pipeline = cfg["pipeline"]
     if oracle is not None and pipeline["predictor"]["type"] != "social_implicit":
-        raise ValueError(f"policy {spec!r}: @{oracle} needs a social_implicit policy, this one "
+        raise ValueError(f"policy {spec!r}: the oracle needs a social_implicit policy, this one "
                          f"observes {pipeline['predictor']['type']!r}")
     bundled = folder / "forecaster.pt"
     trained_with = cfg.get("forecaster_weights")
@@ -260,7 +280,7 @@ def build(spec: str, scene: str, rerun: Any = None, pedestrians: str = "replay",
     weights = bundled if bundled.is_file() else None  # the forecaster this policy was trained with
     config = env_overrides(pipeline, forecaster_path=weights)
     if oracle is not None:
-        config["predictor"]["truth_for_observed"] = list(TRUTH_FOR_OBSERVED[oracle])
+        config["predictor"].update(oracle)
     env = gym.make(env_id, config=config, **scenario)
     if rerun is not None:
         env = rerun(env)
@@ -556,9 +576,9 @@ def _arrivals(args: argparse.Namespace) -> dict[str, float]:
 def _relative(spec: str) -> str:
     if is_builtin(spec):
         return spec
-    folder, oracle = folder_spec(spec)
-    path = portable(folder) if folder.exists() else str(folder)
-    return path if oracle is None else f"{path}@{oracle}"
+    folder, sep, oracle = spec.partition("@")
+    path = portable(folder) if Path(folder).exists() else folder
+    return f"{path}{sep}{oracle}"
 
 
 if __name__ == "__main__":

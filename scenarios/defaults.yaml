@@ -49,6 +49,8 @@ predictor:
                             # repeated input (each step's S samples then fixed for the whole run)
   truth_for_observed: []    # diagnostic oracle: people observed for these frame counts (1..8)
                             # get their recorded future instead of the forecast
+  truth_weight: 1.0         # the oracle's samples: truth + (1 - w) x (forecast sample - truth),
+                            # each sample's error scaled by 1 - w (1: the recorded future)
 pedestrians:
   model: replay             # replay: the recorded tracks exactly; reactive: pedestrians near the
                             # robot avoid it (sampled velocity obstacles, RVO penalty) and rejoin

@@ -49,6 +49,22 @@ def test_truth_for_some_counts_replaces_exactly_those_forecasts() -> None:
     assert short > 0 and full > 0  # both kinds were checked
 
 
+def test_a_truth_weight_scales_each_samples_error() -> None:
+    """``truth_weight`` w: the told people's samples are truth + (1 - w) x (forecast - truth);
+    everyone else keeps the forecast."""
+    plain = _steps({"type": "social_implicit"}, seed=5, n=25)
+    half = _steps({"type": "social_implicit", "truth_for_observed": [8], "truth_weight": 0.25},
+                  seed=5, n=25)
+    told_any = 0
+    for (_, observed, forecast, _), (_, _, got, truth) in zip(plain, half, strict=True):
+        full = observed >= 8
+        want = truth[full] + np.float32(0.75) * (forecast[full] - truth[full])
+        np.testing.assert_allclose(got[full], want, rtol=0, atol=1e-5)
+        np.testing.assert_array_equal(got[~full], forecast[~full])
+        told_any += int(full.sum())
+    assert told_any > 0
+
+
 def test_truth_for_every_count_is_the_ground_truth_observation() -> None:
     """Every count listed: the observation's forecast entries are those of ``type: ground_truth``."""
     envs = [gym.make("CrowdNav-ETH-v0", config={"predictor": p}) for p in (
@@ -72,6 +88,13 @@ def test_truth_for_observed_is_checked(predictor: dict, message: str) -> None:
         gym.make("CrowdNav-ETH-v0", config={"predictor": predictor})
 
 
+@pytest.mark.parametrize("weight", [-0.1, 1.5])
+def test_truth_weight_is_checked(weight: float) -> None:
+    with pytest.raises(ValueError, match=r"predictor\.truth_weight: must be in \[0, 1\]"):
+        gym.make("CrowdNav-ETH-v0", config={"predictor": {"truth_for_observed": [8],
+                                                          "truth_weight": weight}})
+
+
 def test_the_oracle_planner_specs() -> None:
     assert mpc_predictor("mpc:truth_short") == {"type": "social_implicit",
                                                 "truth_for_observed": [1, 2, 3, 4, 5, 6, 7]}
@@ -79,8 +102,14 @@ def test_the_oracle_planner_specs() -> None:
     assert policy_label("mpc:truth_short") == "MPC (social_implicit, true futures for people seen 1-7 frames)"
     assert policy_label("mpc:truth_full@safety_margin=0.2") == (
         "MPC (social_implicit, true futures for people seen 8 frames, safety_margin 0.2)")
-    with pytest.raises(ValueError, match="takes no option"):
-        mpc_predictor("mpc:truth_full:0.3")
+    assert mpc_predictor("mpc:truth_full:0.75") == {
+        "type": "social_implicit", "truth_for_observed": [8], "truth_weight": 0.75}
+    assert policy_label("mpc:truth_full:0.75") == (
+        "MPC (social_implicit, forecast errors x0.25 for people seen 8 frames)")
+    with pytest.raises(ValueError, match=r"weight must be in \[0, 1\]"):
+        mpc_predictor("mpc:truth_full:2")
+    with pytest.raises(ValueError, match="is not a number"):
+        mpc_predictor("mpc:truth_full:half")
 
 
 POLICY = "agents/policies/eth_social_implicit"  # a shipped Social-Implicit PPO folder
@@ -93,17 +122,21 @@ def test_a_ppo_policy_with_the_oracle_in_its_observation() -> None:
 
     from agents.evaluate import _relative, build, folder_spec, policy_scene
 
-    assert folder_spec(f"{POLICY}@truth_short")[1] == "truth_short"
+    assert folder_spec(f"{POLICY}@truth_short")[1] == {"truth_for_observed": [1, 2, 3, 4, 5, 6, 7]}
+    assert folder_spec(f"{POLICY}@truth_full:0.5")[1] == {"truth_for_observed": [8], "truth_weight": 0.5}
     assert folder_spec(POLICY)[1] is None
     assert policy_scene(f"{POLICY}@truth_full") == "eth"
     assert policy_label(f"{POLICY}@truth_full") == (
         policy_label(POLICY)[:-1] + "; true futures for people seen 8 frames)")
+    assert policy_label(f"{POLICY}@truth_full:0.5").endswith(
+        "; forecast errors x0.5 for people seen 8 frames)")
     assert _relative(f"{POLICY}@truth_short") == f"{POLICY}@truth_short"
-    env, model = build(f"{POLICY}@truth_full", "eth")
+    env, model = build(f"{POLICY}@truth_full:0.5", "eth")
     plain_env, plain_model = build(POLICY, "eth")
     try:
         assert isinstance(model, PPO)
         assert env.unwrapped.cfg.predictor.truth_for_observed == (8,)
+        assert env.unwrapped.cfg.predictor.truth_weight == 0.5
         assert plain_env.unwrapped.cfg.predictor.truth_for_observed == ()
         assert env.observation_space == plain_env.observation_space
     finally:
@@ -113,6 +146,7 @@ def test_a_ppo_policy_with_the_oracle_in_its_observation() -> None:
 
 @pytest.mark.parametrize(("spec", "message"), [
     (f"{POLICY}@truth_always", "takes one of"),
+    (f"{POLICY}@truth_full:1.5", r"weight must be in \[0, 1\]"),
     ("agents/policies/eth_none@truth_full", "needs a social_implicit policy"),
 ])
 def test_the_ppo_oracle_spec_is_checked(spec: str, message: str) -> None:

@@ -108,6 +108,9 @@ class PredictorConfig:
     # a diagnostic oracle: pedestrians observed for one of these frame counts (1..8) get their
     # recorded future instead of the forecast (every sample); () = off
     truth_for_observed: tuple[int, ...]
+    # how far the oracle moves their samples to the truth: truth + (1 - w) x (sample - truth),
+    # every sample's error scaled by 1 - w (1: the recorded future; 0: the forecast unchanged)
+    truth_weight: float
 
 
 @dataclass(frozen=True)
@@ -354,6 +357,8 @@ def validate(cfg: ScenarioConfig) -> None:
     bad = [n for n in cfg.predictor.truth_for_observed if not 1 <= n <= OBS_LEN]
     if bad:
         raise ValueError(f"predictor.truth_for_observed: frame counts must be in 1..{OBS_LEN}, got {bad}")
+    if not 0.0 <= cfg.predictor.truth_weight <= 1.0:
+        raise ValueError(f"predictor.truth_weight: must be in [0, 1], got {cfg.predictor.truth_weight}")
     if cfg.predictor.truth_for_observed and cfg.predictor.type in ("ground_truth", "none"):
         raise ValueError("predictor.truth_for_observed: needs a forecaster to replace "
                          f"(predictor.type is {cfg.predictor.type!r})")

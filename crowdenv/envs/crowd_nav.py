@@ -410,8 +410,11 @@ class CrowdNavEnv(gym.Env):
                 told = np.isin(observed, p.truth_for_observed)
                 if told.any():
                     self._forecast = np.array(self._forecast)  # the memo's arrays are read-only
-                    self._forecast[told] = GroundTruthForecaster(p.horizon).from_replay(
+                    truth = GroundTruthForecaster(p.horizon).from_replay(
                         replay, columns[told], k, p.num_samples)
+                    if p.truth_weight < 1.0:  # each sample's error scaled by 1 - w
+                        truth += np.float32(1.0 - p.truth_weight) * (self._forecast[told] - truth)
+                    self._forecast[told] = truth
         else:
             self._forecast = np.zeros((0, p.horizon, p.num_samples, 2), dtype=np.float32)
 
