@@ -88,11 +88,14 @@ def test_truth_for_observed_is_checked(predictor: dict, message: str) -> None:
         gym.make("CrowdNav-ETH-v0", config={"predictor": predictor})
 
 
-@pytest.mark.parametrize("weight", [-0.1, 1.5])
-def test_truth_weight_is_checked(weight: float) -> None:
-    with pytest.raises(ValueError, match=r"predictor\.truth_weight: must be in \[0, 1\]"):
-        gym.make("CrowdNav-ETH-v0", config={"predictor": {"truth_for_observed": [8],
-                                                          "truth_weight": weight}})
+@pytest.mark.parametrize(("predictor", "message"), [
+    ({"truth_for_observed": [8], "truth_weight": -0.1}, r"must be in \[0, 1\]"),
+    ({"truth_for_observed": [8], "truth_weight": 1.5}, r"must be in \[0, 1\]"),
+    ({"truth_weight": 0.5}, "set predictor.truth_for_observed too"),
+])
+def test_truth_weight_is_checked(predictor: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=rf"predictor\.truth_weight: .*{message}"):
+        gym.make("CrowdNav-ETH-v0", config={"predictor": predictor})
 
 
 def test_the_oracle_planner_specs() -> None:

@@ -359,6 +359,9 @@ def validate(cfg: ScenarioConfig) -> None:
         raise ValueError(f"predictor.truth_for_observed: frame counts must be in 1..{OBS_LEN}, got {bad}")
     if not 0.0 <= cfg.predictor.truth_weight <= 1.0:
         raise ValueError(f"predictor.truth_weight: must be in [0, 1], got {cfg.predictor.truth_weight}")
+    if cfg.predictor.truth_weight != 1.0 and not cfg.predictor.truth_for_observed:
+        raise ValueError("predictor.truth_weight: applies to the oracle's people only; set "
+                         "predictor.truth_for_observed too")
     if cfg.predictor.truth_for_observed and cfg.predictor.type in ("ground_truth", "none"):
         raise ValueError("predictor.truth_for_observed: needs a forecaster to replace "
                          f"(predictor.type is {cfg.predictor.type!r})")
