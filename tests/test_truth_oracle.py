@@ -135,7 +135,7 @@ def test_a_ppo_policy_with_the_oracle_in_its_observation() -> None:
         "; forecast errors x0.5 for people seen 8 frames)")
     assert _relative(f"{POLICY}@truth_short") == f"{POLICY}@truth_short"
     env, model = build(f"{POLICY}@truth_full:0.5", "eth")
-    plain_env, plain_model = build(POLICY, "eth")
+    plain_env, _ = build(POLICY, "eth")
     try:
         assert isinstance(model, PPO)
         assert env.unwrapped.cfg.predictor.truth_for_observed == (8,)
