@@ -52,6 +52,7 @@ from agents.fan_actions import ACTION_MODES
 from agents.hard_starts import load_hard_seeds
 from agents.imitation import EXPERTS, PretrainConfig
 from agents.scored_fan import init_weights_for_planner
+from agents.split_vec_env import VEC_ENV_KINDS, build_vec_env
 
 HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
 EVAL_SEED = 1_000_000  # evaluation-callback episode seeds (disjoint from evaluate.py's 0..N-1)
@@ -175,13 +176,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--env", default="CrowdNav-ETH-v0", help="registered env id")
     ap.add_argument("--timesteps", type=int, default=None, help="env steps (default: ppo.yml)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--n-envs", type=int, default=None, help="env processes (default: one per core)")
+    ap.add_argument("--n-envs", type=int, default=None, help="envs (default: one per core; see --vec-env)")
     ap.add_argument(
         "--predictor", choices=(*PREDICTORS, "auto"), default="auto",
         help="forecaster whose mean/covariance the policy sees ('none': the no-forecast ablation; "
         "'auto': social_implicit if its weights for the scene exist, else constant_velocity)",
     )
     ap.add_argument("--out", type=Path, default=None, help="run folder")
+    ap.add_argument("--vec-env", choices=VEC_ENV_KINDS, default="split",
+                    help="split: env 0 steps in this process, the others in workers (faster on few "
+                         "cores); subproc: SB3's SubprocVecEnv. Same results either way")
     ap.add_argument("--eval-freq", type=int, default=None, help="env steps between evaluations")
     ap.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation")
     ap.add_argument(
@@ -255,7 +259,7 @@ def main(argv: list[str] | None = None) -> Path:
     torch.set_num_threads(1)
     from stable_baselines3 import PPO
     from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+    from stable_baselines3.common.vec_env import VecMonitor
 
     from agents.callbacks import EvalOnWindows
 
@@ -303,6 +307,7 @@ def main(argv: list[str] | None = None) -> Path:
         "seed": args.seed,
         "timesteps": timesteps,
         "n_envs": n_envs,
+        "vec_env": args.vec_env if n_envs > 1 else "dummy",
         "eval_freq": eval_freq,
         "n_eval_episodes": eval_episodes,
         "eval_seed": EVAL_SEED,
@@ -344,7 +349,7 @@ def main(argv: list[str] | None = None) -> Path:
     hard = (hard_seeds, args.hard_share) if hard_seeds else None
     fns = [env_factory(f"crowdenv:{env_id}", pipeline, "train", memo, bundled, env_set, hard)
            for _ in range(n_envs)]
-    vec = SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
+    vec = build_vec_env(fns, args.vec_env)
     vec = VecMonitor(vec)
     policy: Any = hp["policy"]
     ppo_args = resolve_policy_kwargs(resolve_schedules(ppo_kwargs))
@@ -372,7 +377,7 @@ def main(argv: list[str] | None = None) -> Path:
         labelled = [labelled_env_factory(f"crowdenv:{env_id}", expert_pipeline(pipeline, pretrain_cfg),
                                          pretrain_cfg.expert, "train", memo, bundled, env_set)
                     for _ in range(n_envs)]
-        pvec = SubprocVecEnv(labelled) if n_envs > 1 else DummyVecEnv(labelled)
+        pvec = build_vec_env(labelled, args.vec_env)
         pretrain(model, pvec, pretrain_cfg, args.seed, out, log, progress_bar=not args.no_progress)
         pvec.close()
         pretrain_s = time.perf_counter() - start

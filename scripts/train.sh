@@ -3,6 +3,6 @@
 # Extra arguments go to agents/train_ppo.py.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
+bash scripts/setup.sh none  # the package alone: the tests' extras are not needed here
 . .venv/bin/activate
 python agents/train_ppo.py "$@"

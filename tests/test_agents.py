@@ -184,7 +184,7 @@ def test_train_ppo_smoke(tmp_path: Path) -> None:
     import yaml
 
     cfg = yaml.safe_load((out / "config.yml").read_text())
-    assert cfg["seed"] == 3 and cfg["env_id"] == "CrowdNav-ETH-v0"
+    assert cfg["seed"] == 3 and cfg["env_id"] == "CrowdNav-ETH-v0" and cfg["vec_env"] == "split"
     assert cfg["pipeline"]["predictor"]["type"] == "constant_velocity"
     assert "n_steps" in cfg["hyperparams"] and cfg["env_config"]["scene"] == "eth"
     assert cfg["result"]["env_steps"] >= 512 and cfg["result"]["env_steps_per_s"] > 0
@@ -215,18 +215,20 @@ def test_train_ppo_smoke(tmp_path: Path) -> None:
 @pytest.mark.slow
 @pytest.mark.usefixtures("real_data")
 def test_training_is_bit_reproducible_on_one_machine(tmp_path: Path) -> None:
-    """Two runs with the same seed (2 env processes, Social-Implicit forecasts, periodic
-    evaluations) give the same curve and the same weights, bit for bit."""
+    """Two runs with the same seed (2 envs, Social-Implicit forecasts, a warm start, periodic
+    evaluations) give the same curve and the same weights, bit for bit: one with the default
+    vector env (env 0 in the training process, agents/split_vec_env.py), one with SB3's
+    SubprocVecEnv (both envs in worker processes)."""
     import torch
     from stable_baselines3 import PPO
 
     runs = []
-    for name in ("a", "b"):
+    for name in ("split", "subproc"):
         out = tmp_path / name
         cmd = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "2048", "--n-envs", "2",
                "--predictor", "social_implicit", "--seed", "5", "--eval-freq", "1024", "--eval-episodes", "3",
                "--pretrain-rounds", "2", "--pretrain-steps", "300", "--critic-warmup", "1",
-               "--out", str(out), "--no-progress"]
+               "--vec-env", name, "--out", str(out), "--no-progress"]
         proc = subprocess.run(cmd, cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=600)
         assert proc.returncode == 0, proc.stderr[-3000:]
         with open(out / "evaluations.csv", newline="") as f:
