@@ -54,10 +54,12 @@ def global_rngs_kept() -> Iterator[None]:
     them (its forecaster's layers are initialised before the weights are loaded), which in a
     worker process touches nothing of the main process's training streams."""
     py_state, np_state = random.getstate(), np.random.get_state()  # noqa: NPY002 - saved, not drawn
-    with torch.random.fork_rng(devices=[]):
-        yield
-    random.setstate(py_state)
-    np.random.set_state(np_state)  # noqa: NPY002
+    try:
+        with torch.random.fork_rng(devices=[]):
+            yield
+    finally:
+        random.setstate(py_state)
+        np.random.set_state(np_state)  # noqa: NPY002
 
 
 def _copy_obs(obs: Any) -> Any:

@@ -131,6 +131,9 @@ def test_building_the_local_env_leaves_the_global_random_states_alone() -> None:
     assert random.getstate() == before[2]
     with global_rngs_kept():
         torch.rand(3), np.random.rand(3), random.random()  # noqa: NPY002
+    with pytest.raises(RuntimeError, match="inside"), global_rngs_kept():
+        torch.rand(3), np.random.rand(3), random.random()  # noqa: NPY002
+        raise RuntimeError("inside")
     assert torch.equal(torch.get_rng_state(), before[0])
     assert np.array_equal(np.random.get_state()[1], before[1])  # noqa: NPY002
     assert random.getstate() == before[2]

@@ -1,0 +1,100 @@
+"""Env steps per second of PPO's rollout loop with each training vector env (``--vec-env``).
+
+    python benchmarks/vec_env_speed.py [--env CrowdNav-ETH-v0] [--n-envs 2] [--repeats 2]
+
+The loop of a PPO rollout without the buffer: the policy of ``agents/hyperparams/ppo.yml``
+(pedestrian encoder, actor and critic) picks the actions of all envs at once, the vector env
+steps them. The envs are ``agents/train_ppo.py``'s (training windows, Social-Implicit clouds,
+the forecast memo), warmed up first so the memo is filled as in a long run. Each kind (split,
+local, subproc) is timed ``--repeats`` times, interleaved; the figure is the median, and the
+ratio is against SB3's ``SubprocVecEnv`` (``subproc``, the reference) measured in the same run.
+Every kind must return the same observations: the script checks their checksums agree.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import time
+
+for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+
+def _time_kind(kind: str, env_id: str, n_envs: int, warmup: int, steps: int) -> tuple[float, str]:
+    """(env steps/s over ``steps`` vector steps after ``warmup``, checksum of the observations)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import obs_as_tensor
+
+    from agents.common import env_factory, pipeline_for
+    from agents.split_vec_env import build_vec_env
+    from agents.train_ppo import (
+        HYPERPARAMS,
+        RUN_KEYS,
+        load_hyperparams,
+        resolve_policy_kwargs,
+        resolve_schedules,
+    )
+
+    hp = load_hyperparams(env_id, HYPERPARAMS)
+    pipe = pipeline_for("social_implicit", residual=False, actions="continuous", planner_costs=False,
+                        planner={})
+    vec = build_vec_env([env_factory(f"crowdenv:{env_id}", pipe, "train", True) for _ in range(n_envs)], kind)
+    kwargs = resolve_policy_kwargs(resolve_schedules({k: v for k, v in hp.items() if k not in RUN_KEYS}))
+    model = PPO(hp["policy"], vec, seed=0, device="cpu", **kwargs)
+    vec.seed(0)
+    obs = vec.reset()
+    digest = hashlib.sha256()
+    low, high = vec.action_space.low, vec.action_space.high
+    t0 = 0.0
+    for i in range(warmup + steps):
+        if i == warmup:
+            t0 = time.perf_counter()
+        with torch.no_grad():
+            actions, _, _ = model.policy(obs_as_tensor(obs, "cpu"))
+        obs, _, _, _ = vec.step(np.clip(actions.numpy(), low, high))
+        digest.update(obs["robot"].tobytes())
+    elapsed = time.perf_counter() - t0
+    vec.close()
+    return steps * n_envs / elapsed, digest.hexdigest()
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--env", default="CrowdNav-ETH-v0")
+    ap.add_argument("--n-envs", type=int, default=2)
+    ap.add_argument("--warmup", type=int, default=1500, help="vector steps before timing (fills the memo)")
+    ap.add_argument("--steps", type=int, default=1500, help="timed vector steps")
+    ap.add_argument("--repeats", type=int, default=2)
+    a = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    from agents.split_vec_env import VEC_ENV_KINDS
+
+    rates: dict[str, list[float]] = {kind: [] for kind in VEC_ENV_KINDS}
+    sums: set[str] = set()
+    for _ in range(a.repeats):
+        for kind in VEC_ENV_KINDS:
+            rate, digest = _time_kind(kind, a.env, a.n_envs, a.warmup, a.steps)
+            rates[kind].append(rate)
+            sums.add(digest)
+    if len(sums) != 1:
+        raise SystemExit(f"the vector envs returned different observations: {sorted(sums)}")
+    ref = float(np.median(rates["subproc"]))
+    result = {"env": a.env, "n_envs": a.n_envs, "cpus": os.cpu_count(), "reference": "subproc",
+              "env_steps_per_s": {k: round(float(np.median(v)), 1) for k, v in rates.items()},
+              "all_runs": {k: [round(x, 1) for x in v] for k, v in rates.items()},
+              "ratio_vs_subproc": {k: round(float(np.median(v)) / ref, 3) for k, v in rates.items()}}
+    for kind in VEC_ENV_KINDS:
+        print(f"{kind:8s} {result['env_steps_per_s'][kind]:7.1f} env steps/s  "
+              f"{result['ratio_vs_subproc'][kind]:.2f}x subproc  (runs: {result['all_runs'][kind]})")
+    print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()
