@@ -185,7 +185,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--out", type=Path, default=None, help="run folder")
     ap.add_argument("--vec-env", choices=VEC_ENV_KINDS, default="split",
                     help="split: env 0 steps in this process, the others in workers (faster on few "
-                         "cores); subproc: SB3's SubprocVecEnv. Same results either way")
+                         "cores); local: all in this process; subproc: SB3's SubprocVecEnv. The same "
+                         "results, bit for bit, with each")
     ap.add_argument("--eval-freq", type=int, default=None, help="env steps between evaluations")
     ap.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation")
     ap.add_argument(
