@@ -34,18 +34,25 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvS
 VEC_ENV_KINDS = ("split", "local", "subproc")
 
 
+def vec_env_kind(kind: str, n_envs: int) -> str:
+    """The vector env :func:`build_vec_env` builds for ``kind`` and ``n_envs`` envs: ``dummy``
+    (SB3's ``DummyVecEnv``) for one env, else ``kind`` (:data:`VEC_ENV_KINDS`)."""
+    if kind not in VEC_ENV_KINDS:
+        raise ValueError(f"vector env kind must be one of {VEC_ENV_KINDS}, got {kind!r}")
+    return "dummy" if n_envs == 1 else kind
+
+
 def build_vec_env(env_fns: Sequence[Callable[[], gym.Env]], kind: str = "split") -> VecEnv:
     """One env: a ``DummyVecEnv``; more: a vector env of ``kind`` (:data:`VEC_ENV_KINDS`).
     Every kind gives the results of SB3's ``SubprocVecEnv``."""
-    if kind not in VEC_ENV_KINDS:
-        raise ValueError(f"vector env kind must be one of {VEC_ENV_KINDS}, got {kind!r}")
+    built = vec_env_kind(kind, len(env_fns))
     if not env_fns:
         raise ValueError("build_vec_env: no env constructors given")
-    if len(env_fns) == 1:
+    if built == "dummy":
         return DummyVecEnv(list(env_fns))
-    if kind == "subproc":
+    if built == "subproc":
         return SubprocVecEnv(list(env_fns))
-    return SplitVecEnv(env_fns, local=1 if kind == "split" else len(env_fns))
+    return SplitVecEnv(env_fns, local=1 if built == "split" else len(env_fns))
 
 
 @contextlib.contextmanager

@@ -52,7 +52,7 @@ from agents.fan_actions import ACTION_MODES
 from agents.hard_starts import load_hard_seeds
 from agents.imitation import EXPERTS, PretrainConfig
 from agents.scored_fan import init_weights_for_planner
-from agents.split_vec_env import VEC_ENV_KINDS, build_vec_env
+from agents.split_vec_env import VEC_ENV_KINDS, build_vec_env, vec_env_kind
 
 HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
 EVAL_SEED = 1_000_000  # evaluation-callback episode seeds (disjoint from evaluate.py's 0..N-1)
@@ -124,6 +124,12 @@ def resolve_schedules(ppo_kwargs: dict[str, Any]) -> dict[str, Any]:
         if isinstance(value, str):
             out[key] = linear_schedule(_lin_value(key, value))
     return out
+
+
+def ppo_arguments(hp: dict[str, Any]) -> dict[str, Any]:
+    """The ``PPO(...)`` keyword arguments of resolved hyperparameters ``hp`` (:func:`load_hyperparams`):
+    the run keys dropped, schedules and the features extractor resolved."""
+    return resolve_policy_kwargs(resolve_schedules({k: v for k, v in hp.items() if k not in RUN_KEYS}))
 
 
 def _lin_value(key: str, value: str) -> float:
@@ -308,7 +314,7 @@ def main(argv: list[str] | None = None) -> Path:
         "seed": args.seed,
         "timesteps": timesteps,
         "n_envs": n_envs,
-        "vec_env": args.vec_env if n_envs > 1 else "dummy",
+        "vec_env": vec_env_kind(args.vec_env, n_envs),
         "eval_freq": eval_freq,
         "n_eval_episodes": eval_episodes,
         "eval_seed": EVAL_SEED,
@@ -353,7 +359,7 @@ def main(argv: list[str] | None = None) -> Path:
     vec = build_vec_env(fns, args.vec_env)
     vec = VecMonitor(vec)
     policy: Any = hp["policy"]
-    ppo_args = resolve_policy_kwargs(resolve_schedules(ppo_kwargs))
+    ppo_args = ppo_arguments(hp)
     if planner_costs:  # the scored policy class and its head's settings (agents/scored_fan.py)
         policy = _import(SCORED_POLICY)
         ppo_args["policy_kwargs"].update(config["scored_fan"])

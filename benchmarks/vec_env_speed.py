@@ -33,20 +33,13 @@ def _time_kind(kind: str, env_id: str, n_envs: int, warmup: int, steps: int) -> 
 
     from agents.common import env_factory, pipeline_for
     from agents.split_vec_env import build_vec_env
-    from agents.train_ppo import (
-        HYPERPARAMS,
-        RUN_KEYS,
-        load_hyperparams,
-        resolve_policy_kwargs,
-        resolve_schedules,
-    )
+    from agents.train_ppo import HYPERPARAMS, load_hyperparams, ppo_arguments
 
     hp = load_hyperparams(env_id, HYPERPARAMS)
-    pipe = pipeline_for("social_implicit", residual=False, actions="continuous", planner_costs=False,
-                        planner={})
-    vec = build_vec_env([env_factory(f"crowdenv:{env_id}", pipe, "train", True) for _ in range(n_envs)], kind)
-    kwargs = resolve_policy_kwargs(resolve_schedules({k: v for k, v in hp.items() if k not in RUN_KEYS}))
-    model = PPO(hp["policy"], vec, seed=0, device="cpu", **kwargs)
+    factories = [env_factory(f"crowdenv:{env_id}", pipeline_for("social_implicit"), "train", True)
+                 for _ in range(n_envs)]
+    vec = build_vec_env(factories, kind)
+    model = PPO(hp["policy"], vec, seed=0, device="cpu", **ppo_arguments(hp))
     vec.seed(0)
     obs = vec.reset()
     digest = hashlib.sha256()

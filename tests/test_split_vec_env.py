@@ -19,8 +19,7 @@ pytestmark = pytest.mark.usefixtures("real_data")
 
 
 def _factories(n: int, scene: str = "ETH") -> list[Any]:
-    pipe = pipeline_for("social_implicit", residual=False, actions="continuous", planner_costs=False,
-                        planner={})
+    pipe = pipeline_for("social_implicit")
     return [env_factory(f"crowdenv:CrowdNav-{scene}-v0", pipe, "train", True) for _ in range(n)]
 
 
