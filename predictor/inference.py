@@ -26,10 +26,11 @@ class Forecaster:
     weights taken here: call :meth:`refresh` after changing the model's parameters.
 
     ``observed_noise`` (8,) multiplies the input noise of an agent observed for ``n`` frames by
-    ``observed_noise[n - 1]`` when ``predict`` is told the observed counts (``observed=``;
-    histories padded by :mod:`predictor.history`); default all 1 (the model as trained, and the
-    only behaviour of the official checkpoints). Calibrated on online validation
-    (:func:`predictor.train.calibrate_observed_noise`).
+    ``observed_noise[n - 1]``, the counts given to ``predict`` (``observed=``; histories padded
+    by :mod:`predictor.history`; ``observed=None`` reads bin 8 for everyone); default all 1 (the
+    model as trained, and the only behaviour of the official checkpoints). Calibrated on online
+    validation: bins 1..7 by :func:`predictor.train.calibrate_observed_noise`, bin 8 with its
+    drift by :func:`predictor.full_spread.calibrate_full_spread`.
 
     ``observed_drift`` (8, 2): each sample of an agent observed for ``n`` frames gets its own
     velocity offset drawn from N(0, std^2 I), std = ``observed_drift[n - 1, 0]`` [m/s] +
@@ -38,7 +39,8 @@ class Forecaster:
     noise is one 2-vector per sample shared by the whole scene; this term is per agent.
     Default ``None``: no drift term and no draw, so the random streams stay those of the model
     alone (zeros draw and add nothing). Full histories (``observed=None``) read bin 8.
-    Calibrated on online validation (:func:`predictor.train.calibrate_observed_drift`).
+    Calibrated on online validation (bins 1..7: :func:`predictor.train.calibrate_observed_drift`;
+    bin 8: :func:`predictor.full_spread.calibrate_full_spread`).
 
     ``observed_anchor`` (8,) weights in [0, 1]: the sample cloud of an agent observed for ``n``
     frames is shifted by ``observed_anchor[n - 1]`` x (constant-velocity path - the cloud's
@@ -100,14 +102,13 @@ class Forecaster:
             return np.zeros((0, self.model.t_pred, s, 2), dtype=np.float32)
         rel = np.zeros(h.shape, dtype=np.float32)
         np.subtract(h[:, 1:], h[:, :-1], out=rel[:, 1:], casting="same_kind")
-        factor = None
         bins = np.full(h.shape[0], t_obs - 1)  # 0-based observed-frame bin of each agent
         if observed is not None:
             obs = np.asarray(observed)
             if obs.shape != (h.shape[0],) or (len(obs) and obs.min() < 1):
                 raise ValueError(f"observed must be (N,) counts >= 1, got {obs.shape} {obs}")
             bins = np.minimum(obs, t_obs).astype(np.int64) - 1
-            factor = self.observed_noise[bins]
+        factor = self.observed_noise[bins]  # all 1: the sampler's shared-noise path
         out = self._sampler.sample(rel, eps, h[:, -1], factor)
         lead = lead_times(self.model.t_pred).astype(np.float32)  # [s]
         anchor = self.observed_anchor  # (8,) or None (no shift)
@@ -123,7 +124,7 @@ class Forecaster:
             speed = np.sqrt((rel[:, -1] ** 2).sum(-1)) / np.float32(DT)  # (N,) [m/s]
             base, per_speed = scales[bins].T
             std = (base + per_speed * speed).astype(np.float32)  # (N,) [m/s]
-            moved = np.flatnonzero(std > 0)  # full histories (std 0) are left as they are
+            moved = np.flatnonzero(std > 0)  # agents whose bin has std 0 are left as they are
             if len(moved):
                 offset = drift[moved] * std[moved, None, None]  # (M, S, 2) [m/s]
                 out[moved] += offset[:, None] * lead[None, :, None, None]

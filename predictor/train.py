@@ -474,7 +474,7 @@ def calibrate_drift_file(path: Path, split: str, *, anchor: bool = False) -> dic
     if anchor:
         meta["observed_anchor"] = cal["observed_anchor"]
     ck["meta"] = json.dumps(meta)
-    _save_checkpoint(ck, path)
+    save_checkpoint(ck, path)
     print(f"observed drift (bins 1..8; base [m/s], per speed): {cal['observed_drift']} -> {path}")
     if anchor:
         print(f"observed anchor (bins 1..8): {cal['observed_anchor']} -> {path}")
@@ -524,11 +524,11 @@ def calibrate_run(
 def save_weights(model: SocialImplicit, path: Path, cfg: TrainConfig, meta: dict) -> None:
     """Write a float32 weights file: state dict + config + metadata (loadable weights_only)."""
     sd = {k: v.detach().to(torch.float32).clone() for k, v in model.state_dict().items()}
-    _save_checkpoint(
+    save_checkpoint(
         {"state_dict": sd, "config": json.dumps(asdict(cfg)), "meta": json.dumps(meta)}, path)
 
 
-def _save_checkpoint(ck: dict, path: Path) -> None:
+def save_checkpoint(ck: dict, path: Path) -> None:
     """``torch.save`` ``ck`` to ``path`` through a temporary file, so no half-written file is
     left."""
     tmp = path.with_suffix(".tmp")
@@ -571,6 +571,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--calibrate-drift", type=Path, default=None, metavar="WEIGHTS",
                    help="only choose the per-observed-frame velocity drift (bins 1..7) of this "
                         "weights file on the split's online val points, stored in its meta")
+    p.add_argument("--calibrate-full", type=Path, default=None, metavar="WEIGHTS",
+                   help="choose the full-history (bin 8) noise factor and drift of this weights "
+                        "file on the split's online val points against constant velocity and "
+                        "store them in it (stage 5; predictor.full_spread)")
     p.add_argument("--anchor", action="store_true",
                    help="with --calibrate-drift: choose it jointly with the per-observed-frame "
                         "recentring toward constant velocity (observed_anchor)")
@@ -590,6 +594,11 @@ def main(argv: list[str] | None = None) -> None:
                    help="only calibrate the existing run folder's best.pt")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
+    if a.calibrate_full is not None:
+        from predictor.full_spread import calibrate_full_spread_file
+
+        calibrate_full_spread_file(a.calibrate_full, a.split)
+        return
     if a.calibrate_drift is not None:
         calibrate_drift_file(a.calibrate_drift, a.split, anchor=a.anchor)
         return
