@@ -219,6 +219,10 @@ def main(argv: list[str] | None = None) -> None:
                    help="online only: give our full-history agents (bin 8) the per-agent velocity "
                         "drift std = BASE [m/s] + PER_SPEED x speed that shorter histories get "
                         "(shipped: none), to trace its AMD/accuracy trade-off")
+    p.add_argument("--full-noise", type=float, default=None, metavar="FACTOR",
+                   help="online only: our full-history agents' (bin 8) input-noise factor (shipped "
+                        "1; 0: the deterministic model path), with --full-drift the stage-5 "
+                        "experiment of predictor.full_spread")
     p.add_argument("--models", default=None,
                    help="comma list of ours, official (table1 default ours,official) and cv "
                         "(online default ours,official,cv)")
@@ -241,6 +245,8 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("--noise-factor applies to --protocol online only")
     if a.full_drift is not None and (a.protocol != "online" or min(a.full_drift) < 0):
         raise SystemExit(f"--full-drift: two scales >= 0, --protocol online only; got {a.full_drift}")
+    if a.full_noise is not None and (a.protocol != "online" or a.full_noise < 0):
+        raise SystemExit(f"--full-noise: a factor >= 0, --protocol online only; got {a.full_noise}")
     torch.set_num_threads(a.threads)
     splits = list(SPLITS) if a.split == "all" else a.split.split(",")
     for s in splits:

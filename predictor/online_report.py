@@ -25,6 +25,8 @@ def _sampler(name: str, split: str, a: argparse.Namespace):
             path = Path(path) / f"{split}.pt"
         fc = load_pretrained(split, path=path)
         fc.observed_noise = fc.observed_noise * a.noise_factor  # 1: the weights as shipped
+        if a.full_noise is not None:  # bin 8's own factor (shipped: 1)
+            fc.observed_noise[-1] = a.full_noise
         if a.full_drift is not None:  # a velocity drift for full histories too (shipped: none)
             drift = fc.observed_drift if fc.observed_drift is not None else np.zeros((fc.obs_len, 2))
             drift = drift.copy()
@@ -131,7 +133,9 @@ def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
           f"(Table-1 reading, {a.dist_samples} samples), KDE NLL [nats]; CV noise "
           f"{a.cv_noise} m/s; our noise factors x{a.noise_factor:g}"
           + ("" if a.full_drift is None else
-             f"; full-history drift {a.full_drift[0]:g} m/s + {a.full_drift[1]:g} x speed") + ".", ""]
+             f"; full-history drift {a.full_drift[0]:g} m/s + {a.full_drift[1]:g} x speed")
+          + ("" if a.full_noise is None else f"; full-history noise factor {a.full_noise:g}")
+          + ".", ""]
     md.append(summary_table(all_res))
     for s in splits:
         md.append(split_table(s, all_res[s]))
@@ -147,7 +151,7 @@ def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
     tmp.write_text(json.dumps({
         "part": a.part, "bon_samples": a.bon_samples, "dist_samples": a.dist_samples,
         "seed": a.seed, "cv_noise": a.cv_noise, "noise_factor": a.noise_factor,
-        "full_drift": a.full_drift,
+        "full_drift": a.full_drift, "full_noise": a.full_noise,
         "seconds": round(total, 1), "timing": timing,
         "results": all_res,
     }, indent=2, default=float))

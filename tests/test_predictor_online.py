@@ -231,7 +231,7 @@ def test_noise_factor_scales_our_input_noise_factors_only() -> None:
     from predictor.online_report import _sampler
 
     shipped = load_pretrained("hotel").observed_noise
-    a = argparse.Namespace(weights=None, noise_factor=1.5, cv_noise=0.3, full_drift=None)
+    a = argparse.Namespace(weights=None, noise_factor=1.5, cv_noise=0.3, full_drift=None, full_noise=None)
     np.testing.assert_allclose(_sampler("ours", "hotel", a).__self__.observed_noise, 1.5 * shipped)
     with pytest.raises(SystemExit, match="online only"):
         main(["--split", "hotel", "--noise-factor", "2"])
@@ -250,7 +250,8 @@ def test_full_drift_sets_the_full_history_row_only() -> None:
 
     shipped = load_pretrained("zara2").observed_drift
     assert np.all(shipped[-1] == 0)  # the shipped files leave full histories alone
-    a = argparse.Namespace(weights=None, noise_factor=1.0, cv_noise=0.3, full_drift=[0.2, 0.1])
+    a = argparse.Namespace(weights=None, noise_factor=1.0, cv_noise=0.3, full_drift=[0.2, 0.1],
+                           full_noise=None)
     drift = _sampler("ours", "zara2", a).__self__.observed_drift
     np.testing.assert_allclose(drift[:-1], shipped[:-1])
     np.testing.assert_allclose(drift[-1], [0.2, 0.1])
@@ -258,3 +259,26 @@ def test_full_drift_sets_the_full_history_row_only() -> None:
         main(["--split", "zara2", "--full-drift", "0.2", "0"])
     with pytest.raises(SystemExit, match="--full-drift"):
         main(["--split", "zara2", "--protocol", "online", "--full-drift", "-0.1", "0"])
+
+
+def test_full_noise_sets_the_full_history_factor_only() -> None:
+    """``--full-noise F`` sets bin 8's input-noise factor (with ``--full-drift``: the stage-5
+    experiment) and keeps bins 1..7 as shipped; refused outside the online protocol and below 0."""
+    import argparse
+
+    from predictor.evaluate import main
+    from predictor.inference import load_pretrained
+    from predictor.online_report import _sampler
+
+    shipped = load_pretrained("zara2")
+    assert shipped.observed_noise[-1] == 1.0  # the shipped files keep full histories as trained
+    a = argparse.Namespace(weights=None, noise_factor=1.0, cv_noise=0.3, full_drift=[0.15, 0.2],
+                           full_noise=0.5)
+    fc = _sampler("ours", "zara2", a).__self__
+    np.testing.assert_allclose(fc.observed_noise[:-1], shipped.observed_noise[:-1])
+    assert fc.observed_noise[-1] == 0.5
+    np.testing.assert_allclose(fc.observed_drift[-1], [0.15, 0.2])
+    with pytest.raises(SystemExit, match="--full-noise"):
+        main(["--split", "zara2", "--full-noise", "0.5"])
+    with pytest.raises(SystemExit, match="--full-noise"):
+        main(["--split", "zara2", "--protocol", "online", "--full-noise", "-1"])
