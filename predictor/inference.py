@@ -29,8 +29,8 @@ class Forecaster:
     ``observed_noise[n - 1]``, the counts given to ``predict`` (``observed=``; histories padded
     by :mod:`predictor.history`; ``observed=None`` reads bin 8 for everyone); default all 1 (the
     model as trained, and the only behaviour of the official checkpoints). Calibrated on online
-    validation: bins 1..7 by :func:`predictor.train.calibrate_observed_noise`, bin 8 with its
-    drift by :func:`predictor.full_spread.calibrate_full_spread`.
+    validation: bins 1..7 by :func:`predictor.train.calibrate_observed_noise` (bin 8, full
+    histories, stays 1 in the shipped files; :mod:`predictor.full_spread` is an experiment).
 
     ``observed_drift`` (8, 2): each sample of an agent observed for ``n`` frames gets its own
     velocity offset drawn from N(0, std^2 I), std = ``observed_drift[n - 1, 0]`` [m/s] +
@@ -40,19 +40,26 @@ class Forecaster:
     Default ``None``: no drift term and no draw, so the random streams stay those of the model
     alone (zeros draw and add nothing). Full histories (``observed=None``) read bin 8.
     Calibrated on online validation (bins 1..7: :func:`predictor.train.calibrate_observed_drift`;
-    bin 8: :func:`predictor.full_spread.calibrate_full_spread`).
+    bin 8 is left at zero in the shipped files).
 
     ``observed_anchor`` (8,) weights in [0, 1]: the sample cloud of an agent observed for ``n``
     frames is shifted by ``observed_anchor[n - 1]`` x (constant-velocity path - the cloud's
     sample mean) [m] (1: the cloud is recentred on the path of the last observed velocity; its
     shape is kept), before the drift is added. Deterministic (no draw); default ``None``, no
     shift. Calibrated with the drift (:func:`predictor.train.calibrate_observed_drift`).
+
+    ``speed_ref`` [m/s]: an agent whose last observed speed v exceeds it is forecast at the
+    speed the model knows: its observed displacements are divided by c = v / ``speed_ref``, the
+    whole forecast above (model, recentring, drift) is made for that slower history, and the
+    sample displacements from its current position are multiplied by c. Agents at or below it
+    are untouched. Default ``None``: no rescaling. Set to a high quantile of the online val
+    points' speeds (:mod:`predictor.speed_range`).
     """
 
     def __init__(
         self, model: SocialImplicit, *, name: str = "social-implicit",
         observed_noise: object = None, observed_drift: object = None,
-        observed_anchor: object = None,
+        observed_anchor: object = None, speed_ref: float | None = None,
     ) -> None:
         self.model = model.float().eval()
         self.name = name
@@ -65,6 +72,9 @@ class Forecaster:
                                else observed_drift_array(observed_drift, model.t_obs))
         self.observed_anchor = (None if observed_anchor is None
                                 else observed_anchor_array(observed_anchor, model.t_obs))
+        if speed_ref is not None and not (np.isfinite(speed_ref) and speed_ref > 0):
+            raise ValueError(f"speed_ref must be a speed > 0 [m/s] or None, got {speed_ref}")
+        self.speed_ref = None if speed_ref is None else float(speed_ref)
         self.refresh()
 
     def refresh(self) -> None:
@@ -109,6 +119,9 @@ class Forecaster:
                 raise ValueError(f"observed must be (N,) counts >= 1, got {obs.shape} {obs}")
             bins = np.minimum(obs, t_obs).astype(np.int64) - 1
         factor = self.observed_noise[bins]  # all 1: the sampler's shared-noise path
+        fast, scale = self._fast_agents(rel)
+        if len(fast):
+            rel[fast] /= scale[:, None, None]
         out = self._sampler.sample(rel, eps, h[:, -1], factor)
         lead = lead_times(self.model.t_pred).astype(np.float32)  # [s]
         anchor = self.observed_anchor  # (8,) or None (no shift)
@@ -128,7 +141,19 @@ class Forecaster:
             if len(moved):
                 offset = drift[moved] * std[moved, None, None]  # (M, S, 2) [m/s]
                 out[moved] += offset[:, None] * lead[None, :, None, None]
+        if len(fast):
+            origin = h[fast, -1].astype(np.float32)[:, None, None, :]
+            out[fast] = origin + (out[fast] - origin) * scale[:, None, None, None]
         return out
+
+    def _fast_agents(self, rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Indices of the agents whose last observed speed [m/s] exceeds ``speed_ref`` and
+        their factors c = speed / ``speed_ref`` (> 1, float32); empty without a reference."""
+        if self.speed_ref is None:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float32)
+        speed = np.sqrt((rel[:, -1] ** 2).sum(-1)) / np.float32(DT)  # (N,) [m/s]
+        fast = np.flatnonzero(speed > self.speed_ref)
+        return fast, (speed[fast] / np.float32(self.speed_ref)).astype(np.float32)
 
     __call__ = predict
 
@@ -212,4 +237,4 @@ def load_pretrained(split: str, *, path: object = None) -> Forecaster:
     meta = json.loads(ck.get("meta", "{}"))
     return Forecaster(model, name=f"ours-{split}", observed_noise=meta.get("observed_noise"),
                       observed_drift=meta.get("observed_drift"),
-                      observed_anchor=meta.get("observed_anchor"))
+                      observed_anchor=meta.get("observed_anchor"), speed_ref=meta.get("speed_ref"))

@@ -575,6 +575,10 @@ def main(argv: list[str] | None = None) -> None:
                    help="choose the full-history (bin 8) noise factor and drift of this weights "
                         "file on the split's online val points against constant velocity and "
                         "store them in it (stage 5; predictor.full_spread)")
+    p.add_argument("--calibrate-speed", type=Path, default=None, metavar="WEIGHTS",
+                   help="only set the speed reference of this weights file (stage 5: faster "
+                        "agents are forecast slowed down to it and scaled back) to the "
+                        "predictor.speed_range quantile of the split's online val speeds")
     p.add_argument("--anchor", action="store_true",
                    help="with --calibrate-drift: choose it jointly with the per-observed-frame "
                         "recentring toward constant velocity (observed_anchor)")
@@ -594,6 +598,11 @@ def main(argv: list[str] | None = None) -> None:
                    help="only calibrate the existing run folder's best.pt")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
+    if a.calibrate_speed is not None:
+        from predictor.speed_range import calibrate_speed_ref_file
+
+        calibrate_speed_ref_file(a.calibrate_speed, a.split)
+        return
     if a.calibrate_full is not None:
         from predictor.full_spread import calibrate_full_spread_file
 
