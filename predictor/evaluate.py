@@ -221,7 +221,7 @@ def main(argv: list[str] | None = None) -> None:
                         "(shipped: none), to trace its AMD/accuracy trade-off")
     p.add_argument("--full-noise", type=float, default=None, metavar="FACTOR",
                    help="online only: our full-history agents' (bin 8) input-noise factor (shipped "
-                        "1; 0: the deterministic model path), with --full-drift the stage-5 "
+                        "1; 0: the deterministic model path), with --full-drift the full-history "
                         "experiment of predictor.full_spread")
     p.add_argument("--models", default=None,
                    help="comma list of ours, official (table1 default ours,official) and cv "

@@ -574,7 +574,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--calibrate-full", type=Path, default=None, metavar="WEIGHTS",
                    help="choose the full-history (bin 8) noise factor and drift of this weights "
                         "file on the split's online val points against constant velocity and "
-                        "store them in it (stage 5; predictor.full_spread)")
+                        "store them in it (an experiment, predictor.full_spread)")
     p.add_argument("--calibrate-speed", type=Path, default=None, metavar="WEIGHTS",
                    help="only set the speed reference of this weights file (stage 5: faster "
                         "agents are forecast slowed down to it and scaled back) to the "

@@ -262,7 +262,7 @@ def test_full_drift_sets_the_full_history_row_only() -> None:
 
 
 def test_full_noise_sets_the_full_history_factor_only() -> None:
-    """``--full-noise F`` sets bin 8's input-noise factor (with ``--full-drift``: the stage-5
+    """``--full-noise F`` sets bin 8's input-noise factor (with ``--full-drift``: the full-history
     experiment) and keeps bins 1..7 as shipped; refused outside the online protocol and below 0."""
     import argparse
 
