@@ -16,11 +16,9 @@ windows) does not read these settings.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from predictor.inference import Forecaster
 from predictor.online import OnlinePoints
@@ -98,19 +96,16 @@ def calibrate_full_spread_file(path: Path, split: str) -> dict:
     ``split``'s online val points and store it in the file's meta (``observed_noise[7]``,
     ``observed_drift[7]``, the table under ``full_spread_calibration``; rewritten atomically;
     the model's weights are unchanged)."""
+    from predictor.checkpoint import update_meta
     from predictor.inference import load_pretrained
     from predictor.online import load_points
-    from predictor.train import save_checkpoint
 
     fc = load_pretrained(split, path=path)
     cal = calibrate_full_spread(fc, load_points(split, "val"))
-    ck = torch.load(path, map_location="cpu", weights_only=True)
-    meta = json.loads(ck.get("meta", "{}"))
-    meta["observed_noise"] = [float(x) for x in fc.observed_noise]
-    meta["observed_drift"] = [[float(a), float(b)] for a, b in fc.observed_drift]
-    meta["full_spread_calibration"] = {k: cal[k] for k in ("objective", "reference", "rows")}
-    ck["meta"] = json.dumps(meta)
-    save_checkpoint(ck, path)
+    update_meta(path, {
+        "observed_noise": [float(x) for x in fc.observed_noise],
+        "observed_drift": [[float(a), float(b)] for a, b in fc.observed_drift],
+        "full_spread_calibration": {k: cal[k] for k in ("objective", "reference", "rows")}})
     print(f"full histories: noise x{cal['noise']:g}, drift {cal['drift'][0]:g} m/s + "
           f"{cal['drift'][1]:g} x speed (largest ratio to CV {cal['objective']:.3f}) -> {path}")
     return cal

@@ -11,11 +11,9 @@ seen for at least two frames (whose speed is known), so nothing is tuned on the 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from predictor.model import DT
 from predictor.online import OnlinePoints
@@ -44,18 +42,13 @@ def calibrate_speed_ref_file(path: Path, split: str) -> float:
     """Set ``speed_ref`` of the weights file ``path`` (trained with ``split`` held out) to the
     reference of ``split``'s online val points; stored in its meta with the quantile and the
     point count (rewritten atomically; the model's weights are unchanged)."""
+    from predictor.checkpoint import update_meta
     from predictor.online import load_points
-    from predictor.train import save_checkpoint
 
     points = load_points(split, "val")
     ref = speed_reference(points)
-    ck = torch.load(path, map_location="cpu", weights_only=True)
-    meta = json.loads(ck.get("meta", "{}"))
-    meta["speed_ref"] = ref
-    meta["speed_ref_calibration"] = {"quantile": SPEED_REF_QUANTILE, "part": "val",
-                                     "points": int(len(last_speeds(points)))}
-    ck["meta"] = json.dumps(meta)
-    save_checkpoint(ck, path)
+    update_meta(path, {"speed_ref": ref, "speed_ref_calibration": {
+        "quantile": SPEED_REF_QUANTILE, "part": "val", "points": int(len(last_speeds(points)))}})
     print(f"speed reference: {ref:.3f} m/s (the {SPEED_REF_QUANTILE:g} quantile of {split}'s "
           f"online val speeds) -> {path}")
     return ref

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import shutil
 import time
 from dataclasses import asdict, dataclass, field
@@ -26,6 +25,7 @@ import numpy as np
 import torch
 
 from crowdenv.data.catalog import SPLITS
+from predictor.checkpoint import save_checkpoint, update_meta
 from predictor.data import (
     SceneSet,
     aug_rotate,
@@ -467,14 +467,10 @@ def calibrate_drift_file(path: Path, split: str, *, anchor: bool = False) -> dic
     fc = load_pretrained(split, path=path)
     cal = calibrate_observed_drift(fc, load_points(split, "val"),
                                    anchors=ANCHOR_WEIGHTS if anchor else None)
-    ck = torch.load(path, map_location="cpu", weights_only=True)
-    meta = json.loads(ck.get("meta", "{}"))
-    meta["observed_drift"] = cal["observed_drift"]
-    meta["observed_drift_calibration"] = cal["rows"]
+    updates = {"observed_drift": cal["observed_drift"], "observed_drift_calibration": cal["rows"]}
     if anchor:
-        meta["observed_anchor"] = cal["observed_anchor"]
-    ck["meta"] = json.dumps(meta)
-    save_checkpoint(ck, path)
+        updates["observed_anchor"] = cal["observed_anchor"]
+    update_meta(path, updates)
     print(f"observed drift (bins 1..8; base [m/s], per speed): {cal['observed_drift']} -> {path}")
     if anchor:
         print(f"observed anchor (bins 1..8): {cal['observed_anchor']} -> {path}")
@@ -526,14 +522,6 @@ def save_weights(model: SocialImplicit, path: Path, cfg: TrainConfig, meta: dict
     sd = {k: v.detach().to(torch.float32).clone() for k, v in model.state_dict().items()}
     save_checkpoint(
         {"state_dict": sd, "config": json.dumps(asdict(cfg)), "meta": json.dumps(meta)}, path)
-
-
-def save_checkpoint(ck: dict, path: Path) -> None:
-    """``torch.save`` ``ck`` to ``path`` through a temporary file, so no half-written file is
-    left."""
-    tmp = path.with_suffix(".tmp")
-    torch.save(ck, tmp)
-    os.replace(tmp, path)
 
 
 def main(argv: list[str] | None = None) -> None:
