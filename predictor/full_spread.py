@@ -29,6 +29,12 @@ FULL_DRIFT_PER_SPEED = (0.1, 0.2)  # [1] (x the agent's last observed speed)
 FULL_BIN = "8"  # the online protocol's key of agents seen for all 8 frames
 
 
+def _summary(result: dict) -> dict[str, dict[str, float]]:
+    """Bin 8's and the pooled ADE/FDE/AMD/AMV of an online evaluation ``result``."""
+    return {key: {m: result[part][m] for m in ("ade", "fde", "amd", "amv")}
+            for key, part in (("bin8", FULL_BIN), ("all", "all"))}
+
+
 def ratio_objective(result: dict, reference: dict) -> tuple[float, dict[str, float]]:
     """(largest ratio, ratios) of bin-8 ADE, bin-8 FDE and pooled AMD of an online evaluation
     ``result`` to the ``reference``'s (:func:`predictor.online.evaluate_online` dicts)."""
@@ -74,9 +80,7 @@ def calibrate_full_spread(
                 r = evaluate_online(pts, fc.predict, seed=seed)
                 worst, ratios = ratio_objective(r, ref)
                 rows.append({"noise": f, "base": base, "per_speed": k, "objective": worst,
-                             **{f"ratio_{m}": v for m, v in ratios.items()},
-                             "bin8": {m: r[FULL_BIN][m] for m in ("ade", "fde", "amd", "amv")},
-                             "all": {m: r["all"][m] for m in ("ade", "fde", "amd", "amv")}})
+                             **{f"ratio_{m}": v for m, v in ratios.items()}, **_summary(r)})
                 print(f"full-history noise x{f:g}, drift {base:g} m/s + {k:g} x speed: "
                       f"largest ratio to CV {worst:.3f} (ADE {ratios['ade']:.3f}, FDE "
                       f"{ratios['fde']:.3f}, pooled AMD {ratios['amd']:.3f})", flush=True)
@@ -85,10 +89,8 @@ def calibrate_full_spread(
     drift[-1] = (best["base"], best["per_speed"])
     fc.observed_noise = noise
     fc.observed_drift = drift
-    reference = {"bin8": {m: ref[FULL_BIN][m] for m in ("ade", "fde", "amd", "amv")},
-                 "all": {m: ref["all"][m] for m in ("ade", "fde", "amd", "amv")}}
     return {"noise": float(best["noise"]), "drift": [float(best["base"]), float(best["per_speed"])],
-            "objective": best["objective"], "reference": reference, "rows": rows}
+            "objective": best["objective"], "reference": _summary(ref), "rows": rows}
 
 
 def calibrate_full_spread_file(path: Path, split: str) -> dict:

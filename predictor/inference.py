@@ -119,9 +119,11 @@ class Forecaster:
                 raise ValueError(f"observed must be (N,) counts >= 1, got {obs.shape} {obs}")
             bins = np.minimum(obs, t_obs).astype(np.int64) - 1
         factor = self.observed_noise[bins]  # all 1: the sampler's shared-noise path
-        fast, scale = self._fast_agents(rel)
-        if len(fast):
+        speed = np.sqrt((rel[:, -1] ** 2).sum(-1)) / np.float32(DT)  # (N,) last observed [m/s]
+        fast, scale = self._fast_agents(speed)
+        if len(fast):  # forecast them at the reference speed: slow the history, and its speed
             rel[fast] /= scale[:, None, None]
+            speed[fast] = np.sqrt((rel[fast, -1] ** 2).sum(-1)) / np.float32(DT)
         out = self._sampler.sample(rel, eps, h[:, -1], factor)
         lead = lead_times(self.model.t_pred).astype(np.float32)  # [s]
         anchor = self.observed_anchor  # (8,) or None (no shift)
@@ -134,7 +136,6 @@ class Forecaster:
                 gap = cv - out[shifted].mean(axis=2)  # (M, 12, 2) [m]
                 out[shifted] += w[shifted, None, None, None] * gap[:, :, None, :]
         if drift is not None and scales is not None:
-            speed = np.sqrt((rel[:, -1] ** 2).sum(-1)) / np.float32(DT)  # (N,) [m/s]
             base, per_speed = scales[bins].T
             std = (base + per_speed * speed).astype(np.float32)  # (N,) [m/s]
             moved = np.flatnonzero(std > 0)  # agents whose bin has std 0 are left as they are
@@ -146,12 +147,11 @@ class Forecaster:
             out[fast] = origin + (out[fast] - origin) * scale[:, None, None, None]
         return out
 
-    def _fast_agents(self, rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Indices of the agents whose last observed speed [m/s] exceeds ``speed_ref`` and
-        their factors c = speed / ``speed_ref`` (> 1, float32); empty without a reference."""
+    def _fast_agents(self, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Indices of the agents whose last observed ``speed`` (N,) [m/s] exceeds ``speed_ref``
+        and their factors c = speed / ``speed_ref`` (> 1, float32); empty without a reference."""
         if self.speed_ref is None:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float32)
-        speed = np.sqrt((rel[:, -1] ** 2).sum(-1)) / np.float32(DT)  # (N,) [m/s]
         fast = np.flatnonzero(speed > self.speed_ref)
         return fast, (speed[fast] / np.float32(self.speed_ref)).astype(np.float32)
 

@@ -48,7 +48,7 @@ def calibrate_speed_ref_file(path: Path, split: str) -> float:
     points = load_points(split, "val")
     ref = speed_reference(points)
     update_meta(path, {"speed_ref": ref, "speed_ref_calibration": {
-        "quantile": SPEED_REF_QUANTILE, "part": "val", "points": int(len(last_speeds(points)))}})
+        "quantile": SPEED_REF_QUANTILE, "part": "val", "points": int((points.observed >= 2).sum())}})
     print(f"speed reference: {ref:.3f} m/s (the {SPEED_REF_QUANTILE:g} quantile of {split}'s "
           f"online val speeds) -> {path}")
     return ref
