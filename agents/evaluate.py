@@ -212,6 +212,8 @@ def policy_label(spec: str) -> str:
             label += f" of {expert}"
     if int(cfg["timesteps"]) != int(load_hyperparams(cfg["env_id"])["n_timesteps"]):
         label += f", {int(cfg['timesteps']) // 1000}k steps"  # not the default budget
+    if (cfg.get("shipped") or {}).get("note"):
+        label += f", {cfg['shipped']['note']}"  # ship.py --note
     if oracle is not None:
         label += f"; {oracle_note(oracle)}"
     return label + ")"

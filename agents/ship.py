@@ -25,8 +25,12 @@ from pathlib import Path
 from agents.common import POLICIES_DIR, load_yaml, portable, resolve_portable, save_yaml, weights_fingerprint
 
 
-def ship(run: Path, which: str = "final", name: str | None = None, root: Path = POLICIES_DIR) -> Path:
-    """Copy ``run``'s ``<which>_model.zip`` and config into ``root/<name>``; returns the folder."""
+def ship(run: Path, which: str = "final", name: str | None = None, root: Path = POLICIES_DIR,
+         note: str | None = None) -> Path:
+    """Copy ``run``'s ``<which>_model.zip`` and config into ``root/<name>``; returns the folder.
+    ``note`` (e.g. which forecaster it was trained with) is appended to its row label."""
+    if note is not None and (not note.strip() or any(c in note for c in "|\n")):
+        raise ValueError(f"note: a non-empty one-line label without '|', got {note!r}")
     cfg = load_yaml(run / "config.yml")
     name = name or f"{cfg['scene']}_{cfg['pipeline']['predictor']['type']}"
     dest = root / name
@@ -38,6 +42,8 @@ def ship(run: Path, which: str = "final", name: str | None = None, root: Path = 
             shutil.copyfile(run / extra, dest / extra)
     source = portable(run)
     cfg["shipped"] = {"from_run": source, "checkpoint": f"{which}_model.zip"}
+    if note is not None:
+        cfg["shipped"]["note"] = note.strip()
     trained_with = cfg.get("forecaster_weights") or {}
     if (run / "forecaster.pt").is_file():  # the run's frozen copy
         shutil.copyfile(run / "forecaster.pt", dest / "forecaster.pt")
@@ -77,8 +83,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--root", type=Path, default=POLICIES_DIR,
                     help="where the folder goes (default agents/policies/, which evaluate.py "
                     "lists by default; another root keeps a checkpoint out of the table)")
+    ap.add_argument("--note", default=None,
+                    help="appended to the policy's row label, e.g. 'stage-5 forecaster'")
     args = ap.parse_args(argv)
-    print(ship(args.run, args.which, args.name, args.root))
+    print(ship(args.run, args.which, args.name, args.root, args.note))
 
 
 if __name__ == "__main__":

@@ -14,7 +14,10 @@ Per model and per bin (and pooled over all bins):
   BIC-selected GMM per point; per scene, AMD = mean Mahalanobis distance, AMV = largest
   eigenvalue of the scene-averaged GMM covariance [m^2]; then averaged over scenes, a bin's
   scene being the step's points of that bin);
-* KDE NLL [nats] from the same samples (per scene, then over scenes).
+* KDE NLL [nats] from the same samples (per scene, then over scenes);
+* coverage at 50 % and 90 % from the same samples (:func:`predictor.metrics.gaussian_coverage`:
+  the share of points and steps whose truth lies in the central region of that probability of
+  the samples' Gaussian fit, pooled; a calibrated forecast gives 0.5 and 0.9, a wider one more).
 
 Everything is vectorised over points; only the sampling loops over scenes.
 """
@@ -33,6 +36,7 @@ from predictor.history import OBS_LEN, PRED_LEN, extrapolate_back
 SampleFn = Callable[[np.ndarray, int, np.random.Generator, np.ndarray], np.ndarray]
 BINS = tuple(range(1, OBS_LEN + 1))  #: observed-frame bins (8 = 8 or more)
 KDE_CLIP = -20.0  #: log-density floor of the KDE NLL (as :func:`predictor.metrics.kde_nll`)
+COVERAGE_LEVELS = (0.5, 0.9)  #: coverage reported per bin (keys "cover50", "cover90")
 
 
 @dataclass(frozen=True)
@@ -149,13 +153,16 @@ def sample_scenes(
 @dataclass
 class PointMetrics:
     """Per-point values: best-of-N ADE/FDE [m] (A,), Mahalanobis distances md (A, T), GMM
-    covariances cov (A, T, 2, 2) [m^2], clipped KDE NLL (A, T) [nats] (NaN if degenerate)."""
+    covariances cov (A, T, 2, 2) [m^2], clipped KDE NLL (A, T) [nats] (NaN if degenerate) and
+    the Mahalanobis distance from the samples' Gaussian fit, for coverage (A, T) (None: no
+    coverage)."""
 
     ade: np.ndarray
     fde: np.ndarray
     md: np.ndarray
     cov: np.ndarray
     nll: np.ndarray
+    gauss_md: np.ndarray | None = None
 
 
 def best_of_n(futures: np.ndarray, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -167,14 +174,16 @@ def best_of_n(futures: np.ndarray, samples: np.ndarray) -> tuple[np.ndarray, np.
 def distribution_metrics(
     futures: np.ndarray, samples: np.ndarray, *, seed: int = 0, max_components: int = 4,
     chunk: int = 512,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(md (A, T), cov (A, T, 2, 2) [m^2], clipped NLL (A, T)) of samples (A, T, S, 2)."""
-    from predictor.metrics import amd_amv, kde_log_density
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(md (A, T), cov (A, T, 2, 2) [m^2], clipped NLL (A, T), Gaussian-fit distance (A, T))
+    of samples (A, T, S, 2)."""
+    from predictor.metrics import amd_amv, gaussian_distance, kde_log_density
 
     n, t = futures.shape[:2]
     md = np.full((n, t), np.nan)
     cov = np.zeros((n, t, 2, 2))
     nll = np.full((n, t), np.nan)
+    gauss = np.full((n, t), np.nan)
     for q, a in enumerate(range(0, n, chunk)):
         b = min(a + chunk, n)
         g = futures[a:b].transpose(1, 0, 2).astype(np.float64)  # (T, n', 2): one "scene"
@@ -184,7 +193,8 @@ def distribution_metrics(
         cov[a:b] = r.cov.transpose(1, 0, 2, 3)
         logp = kde_log_density(g, s).T
         nll[a:b] = -np.maximum(logp, KDE_CLIP)
-    return md, cov, nll
+        gauss[a:b] = gaussian_distance(g, s).T
+    return md, cov, nll, gauss
 
 
 def _largest_eig(c: np.ndarray) -> np.ndarray:
@@ -202,7 +212,8 @@ def aggregate(
     out: dict[str, float] = {"count": float(n)}
     if n == 0:
         return {**out, "scenes": 0.0, "ade": np.nan, "fde": np.nan, "amd": np.nan,
-                "amv": np.nan, "kde": np.nan}
+                "amv": np.nan, "kde": np.nan,
+                **{f"cover{round(100 * q)}": np.nan for q in COVERAGE_LEVELS}}
     sc = scene[select]
     uniq, inv = np.unique(sc, return_inverse=True)
     m = len(uniq)
@@ -220,6 +231,12 @@ def aggregate(
     ks = np.bincount(inv, weights=np.where(fin, nll, 0.0).sum(1), minlength=m)
     with np.errstate(invalid="ignore", divide="ignore"):
         scene_kde = ks / kn
+    cover = {f"cover{round(100 * q)}": np.nan for q in COVERAGE_LEVELS}
+    if pm.gauss_md is not None and np.isfinite(pm.gauss_md[select]).any():
+        from predictor.metrics import coverage_of_distances
+
+        got = coverage_of_distances(pm.gauss_md[select], COVERAGE_LEVELS)
+        cover = {f"cover{round(100 * q)}": v for q, v in got.items()}
     return {
         **out,
         "scenes": float(m),
@@ -228,6 +245,7 @@ def aggregate(
         "amd": float(scene_amd.mean()),
         "amv": float(scene_amv.mean()),
         "kde": float(np.nanmean(scene_kde)) if np.isfinite(scene_kde).any() else np.nan,
+        **cover,
     }
 
 
@@ -253,6 +271,7 @@ def evaluate_online(
     md = np.full((n, t), np.nan)
     cov = np.zeros((n, t, 2, 2))
     nll = np.full((n, t), np.nan)
+    gauss = np.full((n, t), np.nan)
     if dist_samples > 0:
         drng = np.random.default_rng([seed, 1])
         i = 0
@@ -263,11 +282,11 @@ def evaluate_online(
                 j += 1
             a, b = points.starts[i], points.starts[j]
             s = sample_scenes(points, sample, dist_samples, drng, np.arange(i, j))
-            md[a:b], cov[a:b], nll[a:b] = distribution_metrics(
+            md[a:b], cov[a:b], nll[a:b], gauss[a:b] = distribution_metrics(
                 points.futures[a:b], s, seed=seed + q, max_components=max_components
             )
             i, q = j, q + 1
-    pm = PointMetrics(ade, fde, md, cov, nll)
+    pm = PointMetrics(ade, fde, md, cov, nll, gauss)
     res = {str(b): aggregate(pm, points.scene, points.observed == b) for b in BINS}
     res["all"] = aggregate(pm, points.scene, np.ones(n, dtype=bool))
     return res

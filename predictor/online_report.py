@@ -44,7 +44,10 @@ def _sampler(name: str, split: str, a: argparse.Namespace):
 def _cell(r: dict[str, float]) -> str:
     if not r["count"]:
         return "-"
-    return f"{r['ade']:.2f}/{r['fde']:.2f}<br>{r['amd']:.2f}/{r['amv']:.3f}<br>{r['kde']:.2f}"
+    cell = f"{r['ade']:.2f}/{r['fde']:.2f}<br>{r['amd']:.2f}/{r['amv']:.3f}<br>{r['kde']:.2f}"
+    if np.isfinite(r.get("cover50", np.nan)):  # coverage at 50 % / 90 % (calibrated: 0.50/0.90)
+        cell += f"<br>{r['cover50']:.2f}/{r['cover90']:.2f}"
+    return cell
 
 
 def split_table(split: str, res: dict[str, dict[str, dict[str, float]]]) -> str:
@@ -127,10 +130,12 @@ def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
             r = all_res[s][m]["all"]
             print(f"{m:8s} {s:6s} {a.part}: {int(r['count'])} points, {int(r['scenes'])} scenes: "
                   f"ADE/FDE {r['ade']:.3f}/{r['fde']:.3f} AMD/AMV {r['amd']:.3f}/{r['amv']:.3f} "
-                  f"KDE {r['kde']:.2f} ({timing[s][m]:.1f} s)", flush=True)
+                  f"KDE {r['kde']:.2f} coverage 50/90 % {r['cover50']:.3f}/{r['cover90']:.3f} "
+                  f"({timing[s][m]:.1f} s)", flush=True)
     total = time.perf_counter() - t_all
     md = [f"Online protocol ({a.part}): cells ADE/FDE best of {a.bon_samples} [m], AMD/AMV "
-          f"(Table-1 reading, {a.dist_samples} samples), KDE NLL [nats]; CV noise "
+          f"(Table-1 reading, {a.dist_samples} samples), KDE NLL [nats], coverage of the central "
+          f"50 % / 90 % regions of the samples' Gaussian fit (calibrated: 0.50/0.90); CV noise "
           f"{a.cv_noise} m/s; our noise factors x{a.noise_factor:g}"
           + ("" if a.full_drift is None else
              f"; full-history drift {a.full_drift[0]:g} m/s + {a.full_drift[1]:g} x speed")

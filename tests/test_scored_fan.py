@@ -237,8 +237,8 @@ def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path, capsys) -
     """``--actions fan --planner-costs on --planner-set ... --hard-starts ...`` end to end (the
     hard starts recorded in the run config): no warm start by default,
     the run starts as the MPC with those settings, the shipped folder rebuilds the pipeline in
-    ``evaluate.py`` and, untrained (0 PPO updates), drives exactly the episodes of
-    ``mpc:none@<the settings>``."""
+    ``evaluate.py`` (its ``ship.py`` note in the label) and, untrained (0 PPO updates), drives
+    exactly the episodes of ``mpc:none@<the settings>``."""
     from agents import train_ppo
     from agents.common import load_yaml
     from agents.evaluate import episode_results, policy_label
@@ -262,9 +262,13 @@ def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path, capsys) -
 
     build(str(run), "eth")  # a run folder: its best checkpoint, and a note saying so
     assert "evaluating best_model.zip" in capsys.readouterr().err
-    folder = ship(run, "final", name="eth_none_scored", root=tmp_path)
-    assert policy_label(str(folder)).startswith(
+    with pytest.raises(ValueError, match="note"):
+        ship(run, "final", name="bad", root=tmp_path, note="a | b")  # would split a table row
+    folder = ship(run, "final", name="eth_none_scored", root=tmp_path, note="stage-5 forecaster")
+    label = policy_label(str(folder))
+    assert label.startswith(
         "PPO (none, seed 0, fan actions scored by the MPC's terms, safety_margin 0.3, hard starts 0.5")
+    assert label.endswith(", stage-5 forecaster)")  # ship.py --note
     ours = episode_results(str(folder), "eth", [0, 1])
     mpc = episode_results("mpc:none@safety_margin=0.3", "eth", [0, 1])
     for a, b in zip(ours, mpc, strict=True):

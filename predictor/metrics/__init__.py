@@ -10,6 +10,8 @@ with a leading batch axis B and an agent mask (B, N) for many scenes; float32 or
   the paper's published evaluation behind its Table 1, ``reading="formula"`` as its equations
 * ``amd_amv_gaussian``: the same from a mean and covariance (ensembles, deterministic models)
 * ``kde_nll`` [nats]
+* ``gaussian_coverage``: the share of ground truths inside the central q region of the samples'
+  Gaussian fit (a calibration check: q when calibrated)
 * ``fit_gmm_batched``: the batched GMM fit itself
 
 Only numpy and scipy are imported (no torch, no model code); numba, if installed, is imported on
@@ -17,6 +19,13 @@ first use of the GMM or KDE kernels (``_kernels.py``; ``CROWDENV_METRICS_NO_NUMB
 """
 
 from .amdamv import DEFAULT_READING, READINGS, AmdAmv, Reading, amd_amv, amd_amv_gaussian
+from .coverage import (
+    CALIBRATED_MEAN_MD,
+    coverage_of_distances,
+    gaussian_coverage,
+    gaussian_distance,
+    level_radius_sq,
+)
 from .displacement import best_of_n_ade_fde, mean_ade_fde, per_sample_errors
 from .gmm import GmmFit, component_cap, fit_gmm_batched, n_free_parameters
 from .kde import kde_log_density, kde_nll
@@ -29,6 +38,7 @@ from .mahalanobis import (
 )
 
 __all__ = [
+    "CALIBRATED_MEAN_MD",
     "DEFAULT_READING",
     "DENSITIES",
     "READINGS",
@@ -39,9 +49,13 @@ __all__ = [
     "amd_amv_gaussian",
     "best_of_n_ade_fde",
     "component_cap",
+    "coverage_of_distances",
     "fit_gmm_batched",
+    "gaussian_coverage",
+    "gaussian_distance",
     "kde_log_density",
     "kde_nll",
+    "level_radius_sq",
     "mahalanobis",
     "max_abs_eigenvalue",
     "mean_ade_fde",
