@@ -11,10 +11,11 @@ forecaster = an env ``predictor.type``: ``social_implicit`` (optional folder of 
 weights, e.g. an earlier stage's), ``official``, ``constant_velocity`` (optional noise [m/s],
 e.g. ``mpc:constant_velocity:0``), ``static``, ``ground_truth``; or
 ``none``: the observed velocities extrapolated; or a diagnostic oracle, ``truth_short`` /
-``truth_full``: Social-Implicit, except that people observed for 1-7 frames / all 8 frames get
-their recorded future, ``predictor.truth_for_observed``; option a weight w in [0, 1],
-``predictor.truth_weight``: their samples' errors scaled by 1 - w instead), and PPO policy
-folders (``model.zip`` + ``config.yml`` holding the observation pipeline it was trained with; a
+``truth_full`` / ``truth_once`` / ``truth_few``: Social-Implicit, except that people observed
+for 1-7 frames / all 8 frames / 1 frame / 2-7 frames get their recorded future,
+``predictor.truth_for_observed``; option a weight w in [0, 1], ``predictor.truth_weight``:
+their samples' errors scaled by 1 - w instead), and PPO policy folders (``model.zip`` +
+``config.yml`` holding the observation pipeline it was trained with; a
 training run folder works too: its ``best_model.zip`` is used, with a note on stderr). A
 Social-Implicit PPO folder followed by ``@truth_short`` or ``@truth_full`` (optionally
 ``:<weight>``) runs with that oracle in its observation (the policy unchanged: what it would
@@ -60,7 +61,8 @@ DEFAULT_POLICIES = (
     "mpc:none", "privileged",
 )
 #: diagnostic oracles: Social-Implicit, with the recorded future for people observed this many frames
-TRUTH_FOR_OBSERVED = {"truth_short": tuple(range(1, 8)), "truth_full": (8,)}
+TRUTH_FOR_OBSERVED = {"truth_short": tuple(range(1, 8)), "truth_full": (8,), "truth_once": (1,),
+                      "truth_few": tuple(range(2, 8))}
 MPC_FORECASTERS = ("social_implicit", "official", "constant_velocity", "static", "ground_truth", "none",
                    *TRUTH_FOR_OBSERVED)
 #: the row every other row of a scene is paired with (exact McNemar) in the markdown table
@@ -96,7 +98,7 @@ def oracle_note(override: dict[str, Any]) -> str:
     frames = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
     weight = override.get("truth_weight", 1.0)
     what = "true futures" if weight == 1.0 else f"forecast errors x{1.0 - weight:g}"
-    return f"{what} for people seen {frames} frames"
+    return f"{what} for people seen {frames} frame{'' if frames == '1' else 's'}"
 
 
 def folder_spec(spec: str) -> tuple[Path, dict[str, Any] | None]:

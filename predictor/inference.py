@@ -54,12 +54,20 @@ class Forecaster:
     sample displacements from its current position are multiplied by c. Agents at or below it
     are untouched. Default ``None``: no rescaling. Set to a high quantile of the online val
     points' speeds (:mod:`predictor.speed_range`).
+
+    ``crowd_speed_ref`` [m/s]: an agent observed for one frame has no speed of its own; it is
+    assumed to walk like its crowd. When the median last observed speed v_c of the agents seen
+    for at least two frames in the same call exceeds ``crowd_speed_ref``, the one-frame
+    agents' sample displacements from their current positions (after everything above) are
+    multiplied by c = v_c / ``crowd_speed_ref``. No draw; default ``None``: nothing changes.
+    Set to the median of the online val points' speeds (:mod:`predictor.speed_range`).
     """
 
     def __init__(
         self, model: SocialImplicit, *, name: str = "social-implicit",
         observed_noise: object = None, observed_drift: object = None,
         observed_anchor: object = None, speed_ref: float | None = None,
+        crowd_speed_ref: float | None = None,
     ) -> None:
         self.model = model.float().eval()
         self.name = name
@@ -72,9 +80,11 @@ class Forecaster:
                                else observed_drift_array(observed_drift, model.t_obs))
         self.observed_anchor = (None if observed_anchor is None
                                 else observed_anchor_array(observed_anchor, model.t_obs))
-        if speed_ref is not None and not (np.isfinite(speed_ref) and speed_ref > 0):
-            raise ValueError(f"speed_ref must be a speed > 0 [m/s] or None, got {speed_ref}")
+        for key, ref in (("speed_ref", speed_ref), ("crowd_speed_ref", crowd_speed_ref)):
+            if ref is not None and not (np.isfinite(ref) and ref > 0):
+                raise ValueError(f"{key} must be a speed > 0 [m/s] or None, got {ref}")
         self.speed_ref = None if speed_ref is None else float(speed_ref)
+        self.crowd_speed_ref = None if crowd_speed_ref is None else float(crowd_speed_ref)
         self.refresh()
 
     def refresh(self) -> None:
@@ -120,6 +130,7 @@ class Forecaster:
             bins = np.minimum(obs, t_obs).astype(np.int64) - 1
         factor = self.observed_noise[bins]  # all 1: the sampler's shared-noise path
         speed = np.sqrt((rel[:, -1] ** 2).sum(-1)) / np.float32(DT)  # (N,) last observed [m/s]
+        newcomers, crowd = self._newcomers_at_crowd_speed(speed, bins)
         fast, scale = self._fast_agents(speed)
         if len(fast):  # forecast them at the reference speed: slow the history, and its speed
             rel[fast] /= scale[:, None, None]
@@ -142,10 +153,25 @@ class Forecaster:
             if len(moved):
                 offset = drift[moved] * std[moved, None, None]  # (M, S, 2) [m/s]
                 out[moved] += offset[:, None] * lead[None, :, None, None]
-        if len(fast):
-            origin = h[fast, -1].astype(np.float32)[:, None, None, :]
-            out[fast] = origin + (out[fast] - origin) * scale[:, None, None, None]
+        for moved, c in ((fast, scale[:, None, None, None]), (newcomers, crowd)):
+            if len(moved):  # displacements from the current position, scaled
+                origin = h[moved, -1].astype(np.float32)[:, None, None, :]
+                out[moved] = origin + (out[moved] - origin) * c
         return out
+
+    def _newcomers_at_crowd_speed(self, speed: np.ndarray, bins: np.ndarray) -> tuple[np.ndarray, np.float32]:
+        """Indices of the one-frame agents to scale to their crowd's speed and the factor
+        c = median speed of the agents seen >= 2 frames / ``crowd_speed_ref`` (> 1); none
+        without a reference, without such a crowd, or when the crowd is not faster."""
+        none = np.zeros(0, dtype=np.int64), np.float32(1.0)
+        if self.crowd_speed_ref is None:
+            return none
+        moving = bins >= 1  # seen for 2 frames or more: a speed of their own
+        newcomers = np.flatnonzero(bins == 0)
+        if not len(newcomers) or not moving.any():
+            return none
+        c = np.float32(np.median(speed[moving]) / self.crowd_speed_ref)
+        return (newcomers, c) if c > 1 else none
 
     def _fast_agents(self, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Indices of the agents whose last observed ``speed`` (N,) [m/s] exceeds ``speed_ref``
@@ -237,4 +263,5 @@ def load_pretrained(split: str, *, path: object = None) -> Forecaster:
     meta = json.loads(ck.get("meta", "{}"))
     return Forecaster(model, name=f"ours-{split}", observed_noise=meta.get("observed_noise"),
                       observed_drift=meta.get("observed_drift"),
-                      observed_anchor=meta.get("observed_anchor"), speed_ref=meta.get("speed_ref"))
+                      observed_anchor=meta.get("observed_anchor"), speed_ref=meta.get("speed_ref"),
+                      crowd_speed_ref=meta.get("crowd_speed_ref"))

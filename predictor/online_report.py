@@ -78,8 +78,8 @@ def summary_table(all_res: dict[str, dict[str, dict[str, dict[str, float]]]]) ->
 
 
 def plot_bins(all_res: dict[str, dict], path: Path) -> None:
-    """Best-of-20 ADE and AMD per observed-frame bin, one panel pair per split (PNG; needs
-    matplotlib, the ``plot`` extra: skipped with a note without it)."""
+    """Best-of-20 ADE, AMD and the 90 % coverage per observed-frame bin, one column of panels
+    per split (PNG; needs matplotlib, the ``plot`` extra: skipped with a note without it)."""
     try:
         import matplotlib
     except ImportError:
@@ -90,18 +90,23 @@ def plot_bins(all_res: dict[str, dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     splits = list(all_res)
-    fig, axes = plt.subplots(2, len(splits), figsize=(3.2 * len(splits), 5.6), squeeze=False)
+    keys = ("ade", "amd", "cover90")
+    fig, axes = plt.subplots(len(keys), len(splits), figsize=(3.2 * len(splits), 8.0),
+                             squeeze=False)
     x = list(BINS)
     for j, s in enumerate(splits):
         for m, r in all_res[s].items():
-            for i, key in enumerate(("ade", "amd")):
-                axes[i, j].plot(x, [r[str(b)][key] for b in BINS], marker="o", ms=3,
+            for i, key in enumerate(keys):
+                axes[i, j].plot(x, [r[str(b)].get(key, np.nan) for b in BINS], marker="o", ms=3,
                                 label=MODEL_LABELS[m])
         axes[0, j].set_title(s)
-        axes[1, j].set_xlabel("observed frames")
         axes[1, j].set_yscale("log")
+        axes[2, j].axhline(0.9, color="grey", lw=0.8, ls="--")  # calibrated
+        axes[2, j].set_ylim(0.0, 1.02)
+        axes[-1, j].set_xlabel("observed frames")
     axes[0, 0].set_ylabel("best-of-20 ADE [m]")
     axes[1, 0].set_ylabel("AMD")
+    axes[2, 0].set_ylabel("coverage of the 90 % region")
     axes[0, 0].legend()
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)

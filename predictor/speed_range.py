@@ -7,6 +7,10 @@ its ``speed_ref`` on the history slowed down to that speed and scales the foreca
 back (``speed_ref`` in its docstring). The reference is a fixed statistic of the split's online
 **val** points, the :data:`SPEED_REF_QUANTILE` quantile of the last observed speed of everyone
 seen for at least two frames (whose speed is known), so nothing is tuned on the test scene.
+
+Stage 6 adds the crowd's speed for people seen once (``crowd_speed_ref`` of the forecaster):
+their forecast is scaled up when the others in the scene walk faster than the
+:data:`CROWD_SPEED_QUANTILE` quantile (the median) of the same val speeds.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from predictor.model import DT
 from predictor.online import OnlinePoints
 
 SPEED_REF_QUANTILE = 0.99  #: the share of the val points' speeds the model is trusted with
+CROWD_SPEED_QUANTILE = 0.5  #: the val speed a one-frame agent's forecast is taken to have
 
 
 def last_speeds(points: OnlinePoints) -> np.ndarray:
@@ -42,13 +47,23 @@ def calibrate_speed_ref_file(path: Path, split: str) -> float:
     """Set ``speed_ref`` of the weights file ``path`` (trained with ``split`` held out) to the
     reference of ``split``'s online val points; stored in its meta with the quantile and the
     point count (rewritten atomically; the model's weights are unchanged)."""
+    return _calibrate_reference_file(path, split, "speed_ref", SPEED_REF_QUANTILE)
+
+
+def calibrate_crowd_speed_file(path: Path, split: str) -> float:
+    """Set ``crowd_speed_ref`` of the weights file ``path`` to the :data:`CROWD_SPEED_QUANTILE`
+    quantile of ``split``'s online val speeds (stored as :func:`calibrate_speed_ref_file` does)."""
+    return _calibrate_reference_file(path, split, "crowd_speed_ref", CROWD_SPEED_QUANTILE)
+
+
+def _calibrate_reference_file(path: Path, split: str, key: str, quantile: float) -> float:
+    """Store the ``quantile`` of ``split``'s online val speeds as ``key`` in ``path``'s meta."""
     from predictor.checkpoint import update_meta
     from predictor.online import load_points
 
     points = load_points(split, "val")
-    ref = speed_reference(points)
-    update_meta(path, {"speed_ref": ref, "speed_ref_calibration": {
-        "quantile": SPEED_REF_QUANTILE, "part": "val", "points": int((points.observed >= 2).sum())}})
-    print(f"speed reference: {ref:.3f} m/s (the {SPEED_REF_QUANTILE:g} quantile of {split}'s "
-          f"online val speeds) -> {path}")
+    ref = speed_reference(points, quantile)
+    update_meta(path, {key: ref, f"{key}_calibration": {
+        "quantile": quantile, "part": "val", "points": int((points.observed >= 2).sum())}})
+    print(f"{key}: {ref:.3f} m/s (the {quantile:g} quantile of {split}'s online val speeds) -> {path}")
     return ref

@@ -567,6 +567,10 @@ def main(argv: list[str] | None = None) -> None:
                    help="only set the speed reference of this weights file (stage 5: faster "
                         "agents are forecast slowed down to it and scaled back) to the "
                         "predictor.speed_range quantile of the split's online val speeds")
+    p.add_argument("--calibrate-crowd-speed", type=Path, default=None, metavar="WEIGHTS",
+                   help="only set the crowd speed reference of this weights file (stage 6: the "
+                        "forecast of an agent seen once is scaled up when its crowd walks faster) "
+                        "to the median of the split's online val speeds")
     p.add_argument("--anchor", action="store_true",
                    help="with --calibrate-drift: choose it jointly with the per-observed-frame "
                         "recentring toward constant velocity (observed_anchor)")
@@ -590,6 +594,11 @@ def main(argv: list[str] | None = None) -> None:
         from predictor.speed_range import calibrate_speed_ref_file
 
         calibrate_speed_ref_file(a.calibrate_speed, a.split)
+        return
+    if a.calibrate_crowd_speed is not None:
+        from predictor.speed_range import calibrate_crowd_speed_file
+
+        calibrate_crowd_speed_file(a.calibrate_crowd_speed, a.split)
         return
     if a.calibrate_full is not None:
         from predictor.full_spread import calibrate_full_spread_file

@@ -12,6 +12,7 @@ from predictor.constant_velocity import ConstantVelocityPredictor
 from predictor.data import aug_truncate
 from predictor.history import extrapolate_back, pad_history, truncate_histories
 from predictor.online import (
+    BINS,
     PointMetrics,
     aggregate,
     concat_points,
@@ -282,3 +283,23 @@ def test_full_noise_sets_the_full_history_factor_only() -> None:
         main(["--split", "zara2", "--full-noise", "0.5"])
     with pytest.raises(SystemExit, match="--full-noise"):
         main(["--split", "zara2", "--protocol", "online", "--full-noise", "-1"])
+
+
+@pytest.mark.usefixtures("real_data")
+def test_online_report_writes_coverage(tmp_path) -> None:  # noqa: ANN001
+    """``--protocol online`` end to end on Hotel with constant velocity: the JSON holds each
+    bin's coverage (a share in [0, 1], the 90 % region covering at least the 50 % one), the
+    Markdown cells show it and the plot is written."""
+    import json
+
+    from predictor.evaluate import main
+
+    main(["--split", "hotel", "--protocol", "online", "--models", "cv", "--dist-samples", "50",
+          "--out", str(tmp_path)])
+    res = json.loads((tmp_path / "online_test_hotel.json").read_text())["results"]["hotel"]["cv"]
+    for key in [str(b) for b in BINS] + ["all"]:
+        c50, c90 = res[key]["cover50"], res[key]["cover90"]
+        assert 0.0 <= c50 <= c90 <= 1.0
+    text = (tmp_path / "online_test_hotel.md").read_text()
+    assert "coverage" in text and f"<br>{res['all']['cover50']:.2f}/{res['all']['cover90']:.2f}" in text
+    assert (tmp_path / "online_test_hotel.png").stat().st_size > 0

@@ -1,7 +1,8 @@
 """The speed reference of :class:`predictor.inference.Forecaster` (``speed_ref``, stage 5):
 agents faster than it are forecast on their history slowed down to it, with the displacements
 scaled back; slower agents and forecasters without a reference are untouched; the reference is
-a quantile of the online val speeds (``predictor.speed_range``)."""
+a quantile of the online val speeds (``predictor.speed_range``). Stage 6, ``crowd_speed_ref``:
+agents seen once are scaled to the speed of their crowd when it walks faster than the val median."""
 
 from __future__ import annotations
 
@@ -14,17 +15,22 @@ import torch
 from predictor.inference import Forecaster, load_pretrained
 from predictor.model import DT
 from predictor.online import OnlinePoints, load_points
-from predictor.speed_range import SPEED_REF_QUANTILE, last_speeds, speed_reference
+from predictor.speed_range import (
+    CROWD_SPEED_QUANTILE,
+    SPEED_REF_QUANTILE,
+    last_speeds,
+    speed_reference,
+)
 
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 
 
-def _forecaster(speed_ref: float | None) -> Forecaster:
+def _forecaster(speed_ref: float | None, crowd_speed_ref: float | None = None) -> Forecaster:
     """The shipped ETH model with a drift and a recentring in every bin (so the test covers the
     whole forecast, not the model alone)."""
     model = load_pretrained("eth").model
     return Forecaster(model, observed_drift=[[0.1, 0.1]] * 8, observed_anchor=[0.5] * 8,
-                      speed_ref=speed_ref)
+                      speed_ref=speed_ref, crowd_speed_ref=crowd_speed_ref)
 
 
 def _walk(speeds: list[float]) -> np.ndarray:
@@ -66,6 +72,32 @@ def test_no_reference_or_a_high_one_changes_nothing() -> None:
 def test_bad_speed_reference_is_refused(bad: float) -> None:
     with pytest.raises(ValueError, match="speed_ref"):
         _forecaster(bad)
+    with pytest.raises(ValueError, match="crowd_speed_ref"):
+        _forecaster(None, bad)
+
+
+def test_agents_seen_once_are_scaled_to_their_crowd_speed() -> None:
+    """Crowd (agents seen >= 2 frames) at 2, 3 and 4 m/s, median 3, with ``crowd_speed_ref`` =
+    1.5 m/s: c = 2. The two one-frame agents' displacements from their current positions are
+    doubled; everyone else's samples are those without the reference, bit for bit (no draw)."""
+    hist = _walk([2.0, 0.0, 3.0, 4.0, 0.0])
+    hist[[1, 4]] = hist[[1, 4], -1:]  # seen once: standing padding
+    observed = np.array([6, 1, 8, 3, 1])
+    plain = _forecaster(None).predict(hist, 25, 11, observed=observed)
+    got = _forecaster(None, 1.5).predict(hist, 25, 11, observed=observed)
+    np.testing.assert_array_equal(got[[0, 2, 3]], plain[[0, 2, 3]])
+    for i in (1, 4):
+        origin = hist[i, -1]
+        np.testing.assert_allclose(got[i], origin + 2.0 * (plain[i] - origin), atol=1e-5)
+    assert np.abs(got[1] - plain[1]).max() > 0.05
+    # a crowd slower than the reference, no crowd, or no counts: nothing changes
+    slow = _forecaster(None, 3.5).predict(hist, 25, 11, observed=observed)
+    np.testing.assert_array_equal(slow, plain)
+    alone = hist[[1, 4]]
+    np.testing.assert_array_equal(_forecaster(None, 0.1).predict(alone, 25, 11, observed=np.array([1, 1])),
+                                  _forecaster(None).predict(alone, 25, 11, observed=np.array([1, 1])))
+    np.testing.assert_array_equal(_forecaster(None, 0.1).predict(hist, 25, 11),
+                                  _forecaster(None).predict(hist, 25, 11))
 
 
 def _points(speeds: list[float], observed: list[int]) -> OnlinePoints:
@@ -89,9 +121,10 @@ def test_reference_is_the_quantile_of_the_known_speeds() -> None:
         speed_reference(pts, 0.0)
 
 
-def test_shipped_weights_carry_the_val_speed_reference() -> None:
+def test_shipped_weights_carry_the_val_speed_references() -> None:
     """Each shipped file's ``speed_ref`` is the :data:`SPEED_REF_QUANTILE` quantile of its
-    split's online val speeds, and the forecaster loads it."""
+    split's online val speeds, its ``crowd_speed_ref`` the :data:`CROWD_SPEED_QUANTILE` one, and
+    the forecaster loads both."""
     from predictor.train import WEIGHTS_DIR
 
     for split in SPLITS:
@@ -101,3 +134,7 @@ def test_shipped_weights_carry_the_val_speed_reference() -> None:
         expected = speed_reference(load_points(split, "val"))
         assert meta["speed_ref"] == pytest.approx(expected, rel=1e-12)
         assert load_pretrained(split).speed_ref == pytest.approx(expected, rel=1e-12)
+        assert meta["crowd_speed_ref_calibration"]["quantile"] == CROWD_SPEED_QUANTILE
+        crowd = speed_reference(load_points(split, "val"), CROWD_SPEED_QUANTILE)
+        assert meta["crowd_speed_ref"] == pytest.approx(crowd, rel=1e-12)
+        assert load_pretrained(split).crowd_speed_ref == pytest.approx(crowd, rel=1e-12)

@@ -102,6 +102,9 @@ def test_the_oracle_planner_specs() -> None:
     assert mpc_predictor("mpc:truth_short") == {"type": "social_implicit",
                                                 "truth_for_observed": [1, 2, 3, 4, 5, 6, 7]}
     assert mpc_predictor("mpc:truth_full") == {"type": "social_implicit", "truth_for_observed": [8]}
+    assert mpc_predictor("mpc:truth_once")["truth_for_observed"] == [1]
+    assert mpc_predictor("mpc:truth_few")["truth_for_observed"] == [2, 3, 4, 5, 6, 7]
+    assert policy_label("mpc:truth_once") == "MPC (social_implicit, true futures for people seen 1 frame)"
     assert policy_label("mpc:truth_short") == "MPC (social_implicit, true futures for people seen 1-7 frames)"
     assert policy_label("mpc:truth_full@safety_margin=0.2") == (
         "MPC (social_implicit, true futures for people seen 8 frames, safety_margin 0.2)")
