@@ -31,12 +31,18 @@ import numpy as np
 
 from crowdenv.data import Recording
 from predictor.history import OBS_LEN, PRED_LEN, extrapolate_back
+from predictor.metrics.coverage import DEFAULT_LEVELS
 
 #: (histories (N, 8, 2) [m], num_samples, rng, observed frames (N,)) -> samples (N, 12, S, 2) [m]
 SampleFn = Callable[[np.ndarray, int, np.random.Generator, np.ndarray], np.ndarray]
 BINS = tuple(range(1, OBS_LEN + 1))  #: observed-frame bins (8 = 8 or more)
 KDE_CLIP = -20.0  #: log-density floor of the KDE NLL (as :func:`predictor.metrics.kde_nll`)
-COVERAGE_LEVELS = (0.5, 0.9)  #: coverage reported per bin (keys "cover50", "cover90")
+COVERAGE_LEVELS = DEFAULT_LEVELS  #: coverage reported per bin (keys "cover50", "cover90")
+
+
+def _coverage_key(level: float) -> str:
+    """Result key of a coverage level: 0.5 -> "cover50"."""
+    return f"cover{round(100 * level)}"
 
 
 @dataclass(frozen=True)
@@ -213,7 +219,7 @@ def aggregate(
     if n == 0:
         return {**out, "scenes": 0.0, "ade": np.nan, "fde": np.nan, "amd": np.nan,
                 "amv": np.nan, "kde": np.nan,
-                **{f"cover{round(100 * q)}": np.nan for q in COVERAGE_LEVELS}}
+                **{_coverage_key(q): np.nan for q in COVERAGE_LEVELS}}
     sc = scene[select]
     uniq, inv = np.unique(sc, return_inverse=True)
     m = len(uniq)
@@ -231,12 +237,12 @@ def aggregate(
     ks = np.bincount(inv, weights=np.where(fin, nll, 0.0).sum(1), minlength=m)
     with np.errstate(invalid="ignore", divide="ignore"):
         scene_kde = ks / kn
-    cover = {f"cover{round(100 * q)}": np.nan for q in COVERAGE_LEVELS}
+    cover = {_coverage_key(q): np.nan for q in COVERAGE_LEVELS}
     if pm.gauss_md is not None and np.isfinite(pm.gauss_md[select]).any():
         from predictor.metrics import coverage_of_distances
 
         got = coverage_of_distances(pm.gauss_md[select], COVERAGE_LEVELS)
-        cover = {f"cover{round(100 * q)}": v for q, v in got.items()}
+        cover = {_coverage_key(q): v for q, v in got.items()}
     return {
         **out,
         "scenes": float(m),
