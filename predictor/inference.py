@@ -130,8 +130,8 @@ class Forecaster:
             bins = np.minimum(obs, t_obs).astype(np.int64) - 1
         factor = self.observed_noise[bins]  # all 1: the sampler's shared-noise path
         speed = np.sqrt((rel[:, -1] ** 2).sum(-1)) / np.float32(DT)  # (N,) last observed [m/s]
-        newcomers, crowd = self._newcomers_at_crowd_speed(speed, bins)
-        fast, scale = self._fast_agents(speed)
+        newcomers, crowd = self._newcomers_at_crowd_speed(speed, bins)  # the crowd as observed,
+        fast, scale = self._fast_agents(speed)  # before the fast agents are slowed below
         if len(fast):  # forecast them at the reference speed: slow the history, and its speed
             rel[fast] /= scale[:, None, None]
             speed[fast] = np.sqrt((rel[fast, -1] ** 2).sum(-1)) / np.float32(DT)
@@ -163,15 +163,15 @@ class Forecaster:
         """Indices of the one-frame agents to scale to their crowd's speed and the factor
         c = median speed of the agents seen >= 2 frames / ``crowd_speed_ref`` (> 1); none
         without a reference, without such a crowd, or when the crowd is not faster."""
-        none = np.zeros(0, dtype=np.int64), np.float32(1.0)
+        unchanged = np.zeros(0, dtype=np.int64), np.float32(1.0)
         if self.crowd_speed_ref is None:
-            return none
-        moving = bins >= 1  # seen for 2 frames or more: a speed of their own
+            return unchanged
         newcomers = np.flatnonzero(bins == 0)
+        moving = bins >= 1  # seen for 2 frames or more: a speed of their own
         if not len(newcomers) or not moving.any():
-            return none
+            return unchanged
         c = np.float32(np.median(speed[moving]) / self.crowd_speed_ref)
-        return (newcomers, c) if c > 1 else none
+        return (newcomers, c) if c > 1 else unchanged
 
     def _fast_agents(self, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Indices of the agents whose last observed ``speed`` (N,) [m/s] exceeds ``speed_ref``

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from predictor.model import DT
-from predictor.online import OnlinePoints
+from predictor.online import OnlinePoints, load_points
 
 SPEED_REF_QUANTILE = 0.99  #: the share of the val points' speeds the model is trusted with
 CROWD_SPEED_QUANTILE = 0.5  #: the val speed a one-frame agent's forecast is taken to have
@@ -59,7 +59,6 @@ def calibrate_crowd_speed_file(path: Path, split: str) -> float:
 def _calibrate_reference_file(path: Path, split: str, key: str, quantile: float) -> float:
     """Store the ``quantile`` of ``split``'s online val speeds as ``key`` in ``path``'s meta."""
     from predictor.checkpoint import update_meta
-    from predictor.online import load_points
 
     points = load_points(split, "val")
     ref = speed_reference(points, quantile)
