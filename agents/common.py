@@ -231,20 +231,20 @@ def env_factory(
     return _make
 
 
-def parse_env_set(items: list[str] | None) -> dict[str, Any]:
-    """``["reward.collision=-1", "reward.discomfort_scale=0"]`` -> nested scenario overrides
-    (values read as YAML); a clear error naming a malformed item."""
+def parse_env_set(items: list[str] | None, option: str = "--env-set") -> dict[str, Any]:
+    """``["reward.collision=-1", "reward.discomfort_scale=0"]`` -> nested overrides (values
+    read as YAML); a clear error naming ``option`` and a malformed item."""
     out: dict[str, Any] = {}
     for item in items or []:
         key, sep, value = item.partition("=")
         if not sep or not key or any(not part for part in key.split(".")):
-            raise ValueError(f"--env-set {item!r}: expected KEY.SUBKEY=VALUE")
+            raise ValueError(f"{option} {item!r}: expected KEY=VALUE or KEY.SUBKEY=VALUE")
         node = out
         *parents, leaf = key.split(".")
         for part in parents:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise ValueError(f"--env-set {item!r}: {part!r} is set to a value already")
+                raise ValueError(f"{option} {item!r}: {part!r} is set to a value already")
         node[leaf] = yaml.safe_load(value)
     return out
 

@@ -86,6 +86,27 @@ def load_hyperparams(env_id: str, path: Path = HYPERPARAMS) -> dict[str, Any]:
     return params
 
 
+def override_hyperparams(hp: dict[str, Any], items: list[str] | None) -> dict[str, Any]:
+    """``hp`` with ``--hp-set`` items (``learning_rate=lin_1.0e-4``, ``scored_fan.weight_scale=60``;
+    values read as YAML) merged on top; an error names a key that ``hp`` does not have."""
+
+    def merge(base: dict[str, Any], new: dict[str, Any], prefix: str) -> dict[str, Any]:
+        out = dict(base)
+        for key, value in new.items():
+            name = prefix + key
+            if key not in out:
+                raise ValueError(f"--hp-set: unknown hyperparameter {name!r} (known: {sorted(out)})")
+            if isinstance(value, dict):
+                if not isinstance(out[key], dict):
+                    raise ValueError(f"--hp-set: hyperparameter {name!r} is not a mapping")
+                out[key] = merge(out[key], value, name + ".")
+            else:
+                out[key] = value
+        return out
+
+    return merge(hp, parse_env_set(items, "--hp-set"), "")
+
+
 def linear_schedule(initial: float) -> Callable[[float], float]:
     """SB3 schedule falling linearly from ``initial`` (start of training) to 0 (end)."""
 
@@ -242,6 +263,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="scenario override for the training envs, repeatable "
                     "(e.g. reward.collision=-1.0); evaluation uses the scenario as it is")
     ap.add_argument("--hyperparams", type=Path, default=HYPERPARAMS)
+    ap.add_argument("--hp-set", action="append", default=None, metavar="KEY=VALUE",
+                    help="hyperparameter override on top of --hyperparams, repeatable (values read "
+                    "as YAML), e.g. learning_rate=lin_1.0e-4; the run's config.yml holds the result")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--rerun", action="store_true", help="also log the curves to <out>/curves.rrd")
     return ap.parse_args(argv)
@@ -272,7 +296,7 @@ def main(argv: list[str] | None = None) -> Path:
 
     env_id = args.env.split(":")[-1]
     scene_of(env_id)
-    hp = load_hyperparams(env_id, args.hyperparams)
+    hp = override_hyperparams(load_hyperparams(env_id, args.hyperparams), args.hp_set)
     if args.predictor == "auto":
         args.predictor = default_predictor(scene_of(env_id))
     timesteps = int(args.timesteps if args.timesteps is not None else hp["n_timesteps"])

@@ -226,6 +226,24 @@ def test_env_set_overrides_are_nested_and_checked() -> None:
         parse_env_set(["time_limit=3", "time_limit.x=1"])
 
 
+def test_hp_set_overrides_the_resolved_hyperparameters_and_names_bad_keys() -> None:
+    from agents.train_ppo import load_hyperparams, override_hyperparams, parse_args
+
+    hp = load_hyperparams("CrowdNav-ETH-v0")
+    assert override_hyperparams(hp, None) == hp
+    out = override_hyperparams(hp, ["learning_rate=lin_1.0e-4", "scored_fan.weight_scale=60",
+                                    "scored_fan.init_weights.chosen=6"])
+    assert out["learning_rate"] == "lin_1.0e-4" and out["scored_fan"]["weight_scale"] == 60
+    assert out["scored_fan"]["init_weights"] == {**hp["scored_fan"]["init_weights"], "chosen": 6}
+    assert hp["learning_rate"] == "lin_3.0e-4" and hp["scored_fan"]["weight_scale"] == 20.0  # untouched
+    for bad, named in (("learnin_rate=1", "'learnin_rate'"), ("learning_rate.x=1", "'learning_rate'"),
+                       ("scored_fan.foo=1", "'scored_fan.foo'"), ("lr", "--hp-set")):
+        with pytest.raises(ValueError, match=named):
+            override_hyperparams(hp, [bad])
+    items = ["n_epochs=3", "gamma=0.9"]
+    assert parse_args(["--hp-set", items[0], "--hp-set", items[1]]).hp_set == items
+
+
 def test_hyperparameters_name_the_encoder_and_the_warm_start() -> None:
     from agents.train_ppo import load_hyperparams, parse_args, pretrain_config, resolve_policy_kwargs
 
