@@ -231,7 +231,7 @@ def env_factory(
     return _make
 
 
-def parse_env_set(items: list[str] | None, option: str = "--env-set") -> dict[str, Any]:
+def parse_dotted_set(items: list[str] | None, option: str = "--env-set") -> dict[str, Any]:
     """``["reward.collision=-1", "reward.discomfort_scale=0"]`` -> nested overrides (values
     read as YAML); a clear error naming ``option`` and a malformed item."""
     out: dict[str, Any] = {}

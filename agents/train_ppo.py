@@ -38,7 +38,7 @@ from agents.common import (
     env_factory,
     load_yaml,
     make_env,
-    parse_env_set,
+    parse_dotted_set,
     parse_planner_set,
     pipeline_for,
     portable,
@@ -104,7 +104,7 @@ def override_hyperparams(hp: dict[str, Any], items: list[str] | None) -> dict[st
                 out[key] = value
         return out
 
-    return merge(hp, parse_env_set(items, "--hp-set"), "")
+    return merge(hp, parse_dotted_set(items, "--hp-set"), "")
 
 
 def linear_schedule(initial: float) -> Callable[[float], float]:
@@ -323,7 +323,7 @@ def main(argv: list[str] | None = None) -> Path:
     # a planner-scored policy starts as its planner: no warm start unless asked for (--pretrain bc)
     skip_pretrain = args.init_from is not None or (planner_costs and args.pretrain == "auto")
     pretrain_cfg = None if skip_pretrain else pretrain_config(hp, args)
-    env_set = parse_env_set(args.env_set)
+    env_set = parse_dotted_set(args.env_set)
     hard_seeds = load_hard_seeds(args.hard_starts) if args.hard_starts is not None else None
     if not 0.0 <= args.hard_share <= 1.0:
         raise SystemExit(f"--hard-share must be in [0, 1], got {args.hard_share}")

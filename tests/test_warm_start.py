@@ -213,17 +213,17 @@ def test_dagger_collection_labels_every_visited_state() -> None:
     vec.close()
 
 
-def test_env_set_overrides_are_nested_and_checked() -> None:
-    from agents.common import parse_env_set
+def test_dotted_overrides_are_nested_and_checked() -> None:
+    from agents.common import parse_dotted_set
 
-    assert parse_env_set(["reward.collision=-1.0", "reward.discomfort_scale=0", "time_limit=20"]) == {
+    assert parse_dotted_set(["reward.collision=-1.0", "reward.discomfort_scale=0", "time_limit=20"]) == {
         "reward": {"collision": -1.0, "discomfort_scale": 0}, "time_limit": 20}
-    assert parse_env_set(None) == {}
+    assert parse_dotted_set(None) == {}
     for bad in ("reward.collision", "=3", "reward..x=1"):
         with pytest.raises(ValueError, match="--env-set"):
-            parse_env_set([bad])
+            parse_dotted_set([bad])
     with pytest.raises(ValueError, match="'time_limit'"):
-        parse_env_set(["time_limit=3", "time_limit.x=1"])
+        parse_dotted_set(["time_limit=3", "time_limit.x=1"])
 
 
 def test_hp_set_overrides_the_resolved_hyperparameters_and_names_bad_keys() -> None:
