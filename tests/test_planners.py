@@ -55,6 +55,31 @@ def test_numba_and_numpy_contact_agree():
     np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
 
 
+def test_pruned_contact_kernel_keeps_every_contact():
+    """The kernel skips (candidate, pedestrian, interval) triples whose bounding boxes, grown by
+    reach, do not meet: far pedestrians, lone valid knots, grazing contacts at exactly reach and
+    piecewise-linear robot paths give the numpy reference's times."""
+    rng = np.random.default_rng(11)
+    for scale in (0.5, 3.0, 30.0):
+        t = np.arange(13) * 0.4
+        start = rng.uniform(-scale, scale, (8, 1, 1, 2))
+        walk = rng.normal(0, 1, (8, 1, 1, 2)) * t[None, :, None, None]
+        knots = start + walk + rng.normal(0, 0.3, (8, 13, 20, 2)) * np.sqrt(t)[None, :, None, None]
+        valid = rng.random((8, 13)) > 0.4  # gaps and lone valid knots
+        paths = np.cumsum(rng.normal(0, 0.4, (25, 13, 2)), axis=1)
+        angle = rng.uniform(0, 2 * np.pi, 13)
+        knots[0, :, 0] = paths[0] + 0.7 * np.stack([np.cos(angle), np.sin(angle)], axis=1)  # at reach
+        for robot in (rng.uniform(-1, 1, (25, 2)), paths):
+            a = first_contact(robot, knots, valid, 0.4, 0.7)
+            b = first_contact_numpy(robot, knots, valid, 0.4, 0.7)
+            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+            assert np.array_equal(np.isinf(a), np.isinf(b))
+        assert np.isfinite(a[0, 0]).any()  # the grazing pedestrian touches the first path
+    # a pedestrian 50 m away is skipped whole: no contact for any candidate or sample
+    far = np.full((1, 13, 4, 2), 50.0)
+    assert np.isinf(first_contact(rng.uniform(-1, 1, (9, 2)), far, None, 0.4, 0.7)).all()
+
+
 # --- MPC on a synthetic crossing (pure planner) -----------------------------------------------
 
 

@@ -12,6 +12,11 @@ a pedestrian crossing the robot's path between two 0.4 s forecast steps is never
 
 Two implementations with the same result: :func:`first_contact` (numba, the planners' path) and
 :func:`first_contact_numpy` (vectorised numpy, the reference in the tests and the benchmark).
+The numba kernel first bounds each pedestrian's samples over each knot interval by a box and
+skips the intervals whose box, grown by ``reach``, the robot's box over that interval does not
+meet: a pedestrian sample inside one box and the robot inside the other cannot come within
+``reach``, so the times are those of the exact check, bit for bit (tested), for a fraction of
+the work when most pedestrians are far.
 """
 
 from __future__ import annotations
@@ -22,6 +27,30 @@ import numba
 import numpy as np
 
 NO_CONTACT = np.inf
+
+
+#: [m] slack added to ``reach`` before a bounding-box test may skip an interval: far above the
+#: rounding of the exact test on positions of tens of metres, so skipping never changes a result
+PRUNE_SLACK = 1e-6
+
+
+@numba.njit(cache=True)
+def _sample_boxes(knots: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(K, T+1, 4) [m] bounding box (x min, x max, y min, y max) of the samples that knot j and,
+    when valid, knot j+1 hold: every sample stays inside it over interval j (linear motion)."""
+    n_ped, n_knots, n_samp = knots.shape[0], knots.shape[1], knots.shape[2]
+    box = np.empty((n_ped, n_knots, 4))
+    for k in range(n_ped):
+        for j in range(n_knots):
+            lo_x, hi_x, lo_y, hi_y = np.inf, -np.inf, np.inf, -np.inf
+            last = j + 1 if j + 1 < n_knots and valid[k, j + 1] else j
+            for jj in range(j, last + 1):
+                for s in range(n_samp):
+                    x, y = knots[k, jj, s, 0], knots[k, jj, s, 1]
+                    lo_x, hi_x = min(lo_x, x), max(hi_x, x)
+                    lo_y, hi_y = min(lo_y, y), max(hi_y, y)
+            box[k, j, 0], box[k, j, 1], box[k, j, 2], box[k, j, 3] = lo_x, hi_x, lo_y, hi_y
+    return box
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -35,12 +64,30 @@ def _first_contact_kernel(
 ) -> None:
     n_cand, n_ped, n_knots, n_samp = robot.shape[0], knots.shape[0], knots.shape[1], knots.shape[2]
     r2 = reach * reach
+    box = _sample_boxes(knots, valid)
+    near = np.empty(n_knots, dtype=np.bool_)
+    pad = reach + PRUNE_SLACK
     for c in range(n_cand):
         for k in range(n_ped):
+            # knot j and interval j can hold a contact only where the robot's box over the interval,
+            # grown by reach, meets the samples' box: skipping the rest changes no result
+            any_near = False
+            for j in range(n_knots):
+                last = j + 1 if j + 1 < n_knots and valid[k, j + 1] else j
+                rx0, rx1 = robot[c, j, 0], robot[c, last, 0]
+                ry0, ry1 = robot[c, j, 1], robot[c, last, 1]
+                near[j] = valid[k, j] and (
+                    min(rx0, rx1) - pad <= box[k, j, 1] and max(rx0, rx1) + pad >= box[k, j, 0]
+                    and min(ry0, ry1) - pad <= box[k, j, 3] and max(ry0, ry1) + pad >= box[k, j, 2])
+                any_near = any_near or near[j]
+            if not any_near:
+                for s in range(n_samp):
+                    out[c, k, s] = np.inf
+                continue
             for s in range(n_samp):
                 hit = np.inf
                 for j in range(n_knots):
-                    if not valid[k, j]:
+                    if not near[j]:
                         continue
                     t0 = j * dt
                     dx0 = knots[k, j, s, 0] - robot[c, j, 0]
