@@ -37,11 +37,10 @@ from predictor.metrics.coverage import DEFAULT_LEVELS
 SampleFn = Callable[[np.ndarray, int, np.random.Generator, np.ndarray], np.ndarray]
 BINS = tuple(range(1, OBS_LEN + 1))  #: observed-frame bins (8 = 8 or more)
 KDE_CLIP = -20.0  #: log-density floor of the KDE NLL (as :func:`predictor.metrics.kde_nll`)
-COVERAGE_LEVELS = DEFAULT_LEVELS  #: coverage reported per bin (keys "cover50", "cover90")
 
 
 def _coverage_key(level: float) -> str:
-    """Result key of a coverage level: 0.5 -> "cover50"."""
+    """Result key of a coverage level reported per bin (:data:`DEFAULT_LEVELS`): 0.5 -> "cover50"."""
     return f"cover{round(100 * level)}"
 
 
@@ -219,7 +218,7 @@ def aggregate(
     if n == 0:
         return {**out, "scenes": 0.0, "ade": np.nan, "fde": np.nan, "amd": np.nan,
                 "amv": np.nan, "kde": np.nan,
-                **{_coverage_key(q): np.nan for q in COVERAGE_LEVELS}}
+                **{_coverage_key(q): np.nan for q in DEFAULT_LEVELS}}
     sc = scene[select]
     uniq, inv = np.unique(sc, return_inverse=True)
     m = len(uniq)
@@ -237,11 +236,11 @@ def aggregate(
     ks = np.bincount(inv, weights=np.where(fin, nll, 0.0).sum(1), minlength=m)
     with np.errstate(invalid="ignore", divide="ignore"):
         scene_kde = ks / kn
-    cover = {_coverage_key(q): np.nan for q in COVERAGE_LEVELS}
+    cover = {_coverage_key(q): np.nan for q in DEFAULT_LEVELS}
     if pm.gauss_md is not None and np.isfinite(pm.gauss_md[select]).any():
         from predictor.metrics import coverage_of_distances
 
-        got = coverage_of_distances(pm.gauss_md[select], COVERAGE_LEVELS)
+        got = coverage_of_distances(pm.gauss_md[select], DEFAULT_LEVELS)
         cover = {_coverage_key(q): v for q, v in got.items()}
     return {
         **out,
