@@ -45,7 +45,9 @@ PACKAGE_ROOT = AGENTS_DIR.parent
 RUNS_DIR = Path("runs")  #: default output folder, relative to the working directory
 
 SCENES = ENV_IDS  #: env id -> scene
-PREDICTORS = ("social_implicit", "constant_velocity", "none")
+PREDICTORS = ("social_implicit", "official", "constant_velocity", "none")
+#: predictors whose forecasts the training envs memoise by default (``train_ppo.py --memo-forecasts auto``)
+MODEL_PREDICTORS = ("social_implicit", "official")
 
 BASE_KEYS = ("robot", "pedestrians", "pedestrian_mask")
 FORECAST_KEYS = ("prediction_mean", "prediction_cov")

@@ -33,6 +33,7 @@ from typing import Any, TextIO
 
 from agents.common import (
     HYPERPARAMS_DIR,
+    MODEL_PREDICTORS,
     PREDICTORS,
     RUNS_DIR,
     env_factory,
@@ -206,7 +207,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--n-envs", type=int, default=None, help="envs (default: one per core; see --vec-env)")
     ap.add_argument(
         "--predictor", choices=(*PREDICTORS, "auto"), default="auto",
-        help="forecaster whose mean/covariance the policy sees ('none': the no-forecast ablation; "
+        help="forecaster whose mean/covariance the policy sees ('official': the authors' Social-Implicit "
+        "checkpoint from the data folder, never copied into the run; 'none': the no-forecast ablation; "
         "'auto': social_implicit if its weights for the scene exist, else constant_velocity)",
     )
     ap.add_argument("--out", type=Path, default=None, help="run folder")
@@ -218,7 +220,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation")
     ap.add_argument(
         "--memo-forecasts", choices=("auto", "on", "off"), default="auto",
-        help="memoise forecasts in the training envs (auto: on for social_implicit only)",
+        help="memoise forecasts in the training envs (auto: on for social_implicit and official)",
     )
     ap.add_argument(
         "--forecaster-weights", type=Path, default=None,
@@ -299,6 +301,9 @@ def main(argv: list[str] | None = None) -> Path:
     hp = override_hyperparams(load_hyperparams(env_id, args.hyperparams), args.hp_set)
     if args.predictor == "auto":
         args.predictor = default_predictor(scene_of(env_id))
+    if args.forecaster_weights is not None and args.predictor != "social_implicit":
+        raise SystemExit(f"--forecaster-weights: only --predictor social_implicit loads a weights file "
+                         f"(got --predictor {args.predictor})")
     timesteps = int(args.timesteps if args.timesteps is not None else hp["n_timesteps"])
     n_envs = int(args.n_envs if args.n_envs is not None else hp["n_envs"]) or (os.cpu_count() or 1)
     eval_freq = int(args.eval_freq if args.eval_freq is not None else hp["eval_freq"])
@@ -314,7 +319,7 @@ def main(argv: list[str] | None = None) -> Path:
     pipeline = pipeline_for(args.predictor, residual=residual, actions=actions, planner_costs=planner_costs,
                             planner=parse_planner_set(args.planner_set))
     memo = args.memo_forecasts == "on" or (
-        args.memo_forecasts == "auto" and args.predictor == "social_implicit"
+        args.memo_forecasts == "auto" and args.predictor in MODEL_PREDICTORS
     )
     probe = make_env(env_id, pipeline)
     env_config = _plain(probe.unwrapped.cfg)

@@ -214,6 +214,33 @@ def test_train_ppo_smoke(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.usefixtures("real_data")
+def test_train_ppo_on_the_official_checkpoint_copies_no_data(tmp_path: Path) -> None:
+    """``--predictor official``: the authors' checkpoint is read from the data folder, its
+    forecasts are memoised like ours, and nothing of it is copied into the run (data files are
+    never shipped); a weights file for it is refused."""
+    import yaml
+
+    from agents.evaluate import policy_label
+
+    out = tmp_path / "run"
+    base = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "256", "--n-envs", "1",
+            "--predictor", "official", "--pretrain", "none", "--critic-warmup", "0", "--eval-freq", "256",
+            "--eval-episodes", "1", "--no-progress", "--out", str(out)]
+    proc = subprocess.run(base, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    cfg = yaml.safe_load((out / "config.yml").read_text())
+    assert cfg["pipeline"]["predictor"] == {"type": "official", "summary": True}
+    assert cfg["memo_forecasts"] is True and cfg["forecaster_weights"] is None
+    assert not (out / "forecaster.pt").exists()
+    assert not [f for f in out.iterdir() if f.suffix in (".pt", ".pth")]
+    assert policy_label(str(out)).startswith("PPO (official, seed 0")
+    proc = subprocess.run([*base, "--forecaster-weights", "w.pt"], cwd=ROOT, env=_env(),
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0 and "--forecaster-weights" in proc.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
 def test_training_is_bit_reproducible_on_one_machine(tmp_path: Path) -> None:
     """Two runs with the same seed (2 envs, Social-Implicit forecasts, a warm start, periodic
     evaluations) give the same curve and the same weights, bit for bit: one with the default
