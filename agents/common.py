@@ -46,8 +46,6 @@ RUNS_DIR = Path("runs")  #: default output folder, relative to the working direc
 
 SCENES = ENV_IDS  #: env id -> scene
 PREDICTORS = ("social_implicit", "official", "constant_velocity", "none")
-#: predictors whose forecasts the training envs memoise by default (``train_ppo.py --memo-forecasts auto``)
-MODEL_PREDICTORS = ("social_implicit", "official")
 
 BASE_KEYS = ("robot", "pedestrians", "pedestrian_mask")
 FORECAST_KEYS = ("prediction_mean", "prediction_cov")

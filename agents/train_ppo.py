@@ -33,7 +33,6 @@ from typing import Any, TextIO
 
 from agents.common import (
     HYPERPARAMS_DIR,
-    MODEL_PREDICTORS,
     PREDICTORS,
     RUNS_DIR,
     env_factory,
@@ -54,6 +53,7 @@ from agents.hard_starts import load_hard_seeds
 from agents.imitation import EXPERTS, PretrainConfig
 from agents.scored_fan import init_weights_for_planner
 from agents.split_vec_env import VEC_ENV_KINDS, build_vec_env, vec_env_kind
+from crowdenv.envs.config import SOCIAL_IMPLICIT_TYPES
 
 HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
 EVAL_SEED = 1_000_000  # evaluation-callback episode seeds (disjoint from evaluate.py's 0..N-1)
@@ -319,7 +319,7 @@ def main(argv: list[str] | None = None) -> Path:
     pipeline = pipeline_for(args.predictor, residual=residual, actions=actions, planner_costs=planner_costs,
                             planner=parse_planner_set(args.planner_set))
     memo = args.memo_forecasts == "on" or (
-        args.memo_forecasts == "auto" and args.predictor in MODEL_PREDICTORS
+        args.memo_forecasts == "auto" and args.predictor in SOCIAL_IMPLICIT_TYPES
     )
     probe = make_env(env_id, pipeline)
     env_config = _plain(probe.unwrapped.cfg)

@@ -36,6 +36,8 @@ Kinematics = Literal["holonomic", "unicycle"]
 PredictorType = Literal[
     "social_implicit", "official", "constant_velocity", "static", "ground_truth", "none"
 ]
+#: the predictor types that run the Social-Implicit model (ours or the authors' checkpoint)
+SOCIAL_IMPLICIT_TYPES = ("social_implicit", "official")
 PedestrianModel = Literal["replay", "reactive"]
 
 
@@ -367,7 +369,7 @@ def validate(cfg: ScenarioConfig) -> None:
                          f"(predictor.type is {cfg.predictor.type!r})")
     if cfg.predictor.weights and cfg.predictor.type != "social_implicit":
         raise ValueError("predictor.weights: only social_implicit loads a weights file")
-    if cfg.predictor.type in ("social_implicit", "official") and (
+    if cfg.predictor.type in SOCIAL_IMPLICIT_TYPES and (
         cfg.predictor.horizon != 12 or obs.history_steps != 8
     ):
         raise ValueError("predictor.horizon / observation.history_steps: Social-Implicit needs 12 and 8")

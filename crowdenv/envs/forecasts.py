@@ -8,7 +8,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from crowdenv.envs.config import PredictorConfig
+from crowdenv.envs.config import SOCIAL_IMPLICIT_TYPES, PredictorConfig
 from crowdenv.sim.replay import PedestrianReplay
 
 
@@ -102,7 +102,7 @@ def make_forecaster(cfg: PredictorConfig, scene: str) -> Forecaster | GroundTrut
         from predictor.constant_velocity import StaticPredictor
 
         fc = StaticPredictor(horizon=cfg.horizon)
-    elif cfg.type in ("social_implicit", "official"):
+    elif cfg.type in SOCIAL_IMPLICIT_TYPES:
         import torch
 
         from predictor import load_official, load_pretrained
