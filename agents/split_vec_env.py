@@ -17,6 +17,7 @@ with either (tested).
 from __future__ import annotations
 
 import contextlib
+import os
 import random
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -32,22 +33,35 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvS
 #: the vector envs of ``agents/train_ppo.py --vec-env``: split (env 0 here, the others in
 #: workers), local (all here, no worker), subproc (SB3's SubprocVecEnv: all in workers)
 VEC_ENV_KINDS = ("split", "local", "subproc")
+#: ``auto`` (the default of ``--vec-env``) steps every env in the training process on machines
+#: with at most this many CPUs, else it is ``split``. On 2-core VMs a worker's wake-up costs more
+#: than the env step it runs in parallel: ``local`` measured 1.34x ``split``'s env steps/s in
+#: PPO's rollout loop on session 22's AMD EPYC VM and 0.99x on session 16's
+#: (``benchmarks/vec_env_speed.py``); on more cores the workers' parallel steps are kept.
+AUTO_LOCAL_MAX_CPUS = 2
 
 
-def vec_env_kind(kind: str, n_envs: int) -> str:
-    """The vector env :func:`build_vec_env` builds for ``kind`` and ``n_envs`` envs: ``dummy``
-    (SB3's ``DummyVecEnv``) for one env, else ``kind`` (:data:`VEC_ENV_KINDS`)."""
-    if kind not in VEC_ENV_KINDS:
-        raise ValueError(f"vector env kind must be one of {VEC_ENV_KINDS}, got {kind!r}")
-    return "dummy" if n_envs == 1 else kind
+def vec_env_kind(kind: str, n_envs: int, cpus: int | None = None) -> str:
+    """The vector env :func:`build_vec_env` builds for ``kind`` (:data:`VEC_ENV_KINDS` or
+    ``auto``) and ``n_envs`` envs on a machine with ``cpus`` CPUs (default: this one's):
+    ``dummy`` (SB3's ``DummyVecEnv``) for one env, ``auto`` resolved by
+    :data:`AUTO_LOCAL_MAX_CPUS`, else ``kind``."""
+    if kind != "auto" and kind not in VEC_ENV_KINDS:
+        raise ValueError(f"vector env kind must be 'auto' or one of {VEC_ENV_KINDS}, got {kind!r}")
+    if n_envs == 1:
+        return "dummy"
+    if kind == "auto":
+        cpus = (os.cpu_count() or 1) if cpus is None else cpus
+        return "local" if cpus <= AUTO_LOCAL_MAX_CPUS else "split"
+    return kind
 
 
 def build_vec_env(env_fns: Sequence[Callable[[], gym.Env]], kind: str = "split") -> VecEnv:
-    """One env: a ``DummyVecEnv``; more: a vector env of ``kind`` (:data:`VEC_ENV_KINDS`).
-    Every kind gives the results of SB3's ``SubprocVecEnv``."""
-    built = vec_env_kind(kind, len(env_fns))
+    """One env: a ``DummyVecEnv``; more: a vector env of ``kind`` (:data:`VEC_ENV_KINDS` or
+    ``auto``, :func:`vec_env_kind`). Every kind gives the results of SB3's ``SubprocVecEnv``."""
     if not env_fns:
         raise ValueError("build_vec_env: no env constructors given")
+    built = vec_env_kind(kind, len(env_fns))
     if built == "dummy":
         return DummyVecEnv(list(env_fns))
     if built == "subproc":

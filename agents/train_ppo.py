@@ -52,7 +52,7 @@ from agents.fan_actions import ACTION_MODES
 from agents.hard_starts import load_hard_seeds
 from agents.imitation import EXPERTS, PretrainConfig
 from agents.scored_fan import init_weights_for_planner
-from agents.split_vec_env import VEC_ENV_KINDS, build_vec_env, vec_env_kind
+from agents.split_vec_env import AUTO_LOCAL_MAX_CPUS, VEC_ENV_KINDS, build_vec_env, vec_env_kind
 from crowdenv.envs.config import SOCIAL_IMPLICIT_TYPES
 
 HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
@@ -212,9 +212,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "'auto': social_implicit if its weights for the scene exist, else constant_velocity)",
     )
     ap.add_argument("--out", type=Path, default=None, help="run folder")
-    ap.add_argument("--vec-env", choices=VEC_ENV_KINDS, default="split",
-                    help="split: env 0 steps in this process, the others in workers (faster on few "
-                         "cores); local: all in this process; subproc: SB3's SubprocVecEnv. The same "
+    ap.add_argument("--vec-env", choices=("auto", *VEC_ENV_KINDS), default="auto",
+                    help="split: env 0 steps in this process, the others in workers; local: all in "
+                         "this process; subproc: SB3's SubprocVecEnv; auto: local on machines with "
+                         f"at most {AUTO_LOCAL_MAX_CPUS} CPUs (faster there), else split. The same "
                          "results, bit for bit, with each")
     ap.add_argument("--eval-freq", type=int, default=None, help="env steps between evaluations")
     ap.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation")

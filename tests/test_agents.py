@@ -18,6 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 from agents.baselines.orca import OrcaParams, OrcaPolicy, orca_line  # noqa: E402
 from agents.common import BASE_KEYS, FORECAST_KEYS, make_env, pipeline_for  # noqa: E402
 from agents.metrics import summarize, wilson_interval  # noqa: E402
+from agents.split_vec_env import vec_env_kind  # noqa: E402
 
 POLICIES = ROOT / "agents" / "policies"
 
@@ -184,7 +185,8 @@ def test_train_ppo_smoke(tmp_path: Path) -> None:
     import yaml
 
     cfg = yaml.safe_load((out / "config.yml").read_text())
-    assert cfg["seed"] == 3 and cfg["env_id"] == "CrowdNav-ETH-v0" and cfg["vec_env"] == "split"
+    assert cfg["seed"] == 3 and cfg["env_id"] == "CrowdNav-ETH-v0"
+    assert cfg["vec_env"] == vec_env_kind("auto", 2)  # the default, resolved for this machine
     assert cfg["pipeline"]["predictor"]["type"] == "constant_velocity"
     assert "n_steps" in cfg["hyperparams"] and cfg["env_config"]["scene"] == "eth"
     assert cfg["result"]["env_steps"] >= 512 and cfg["result"]["env_steps_per_s"] > 0
@@ -242,15 +244,16 @@ def test_train_ppo_on_the_official_checkpoint_copies_no_data(tmp_path: Path) -> 
 @pytest.mark.slow
 @pytest.mark.usefixtures("real_data")
 def test_training_is_bit_reproducible_on_one_machine(tmp_path: Path) -> None:
-    """Two runs with the same seed (2 envs, Social-Implicit forecasts, a warm start, periodic
-    evaluations) give the same curve and the same weights, bit for bit: one with the default
-    vector env (env 0 in the training process, agents/split_vec_env.py), one with SB3's
-    SubprocVecEnv (both envs in worker processes)."""
+    """Three runs with the same seed (2 envs, Social-Implicit forecasts, a warm start, periodic
+    evaluations) give the same curve and the same weights, bit for bit: both envs in the
+    training process (``local``, what the default ``auto`` is on 2 cores), env 0 there and env 1
+    in a worker (``split``, agents/split_vec_env.py), and SB3's SubprocVecEnv (both envs in
+    worker processes)."""
     import torch
     from stable_baselines3 import PPO
 
     runs = []
-    for name in ("split", "subproc"):
+    for name in ("local", "split", "subproc"):
         out = tmp_path / name
         cmd = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "2048", "--n-envs", "2",
                "--predictor", "social_implicit", "--seed", "5", "--eval-freq", "1024", "--eval-episodes", "3",
@@ -263,10 +266,12 @@ def test_training_is_bit_reproducible_on_one_machine(tmp_path: Path) -> None:
             rows = [{k: v for k, v in r.items() if k not in timing} for r in csv.DictReader(f)]
         params = PPO.load(out / "final_model.zip", device="cpu").policy.state_dict()
         runs.append((rows, params))
-    (rows_a, params_a), (rows_b, params_b) = runs
-    assert len(rows_a) == 3 and rows_a == rows_b  # after the warm start, at 1024 and at 2048 steps
-    assert params_a.keys() == params_b.keys()
-    assert all(torch.equal(params_a[k], params_b[k]) for k in params_a)
+    (rows_a, params_a), *others = runs
+    assert len(rows_a) == 3  # after the warm start, at 1024 and at 2048 steps
+    for rows_b, params_b in others:
+        assert rows_a == rows_b
+        assert params_a.keys() == params_b.keys()
+        assert all(torch.equal(params_a[k], params_b[k]) for k in params_a)
 
 
 def _specs() -> list[str]:

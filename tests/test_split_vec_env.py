@@ -3,6 +3,7 @@ SB3's SubprocVecEnv."""
 
 from __future__ import annotations
 
+import os
 import random
 from typing import Any
 
@@ -13,7 +14,14 @@ import torch
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from agents.common import env_factory, pipeline_for
-from agents.split_vec_env import SplitVecEnv, build_vec_env, global_rngs_kept
+from agents.split_vec_env import (
+    AUTO_LOCAL_MAX_CPUS,
+    VEC_ENV_KINDS,
+    SplitVecEnv,
+    build_vec_env,
+    global_rngs_kept,
+    vec_env_kind,
+)
 
 pytestmark = pytest.mark.usefixtures("real_data")
 
@@ -80,12 +88,34 @@ def test_build_vec_env_picks_by_count_and_kind() -> None:
     here.close()
     with pytest.raises(ValueError, match="no env constructors"):
         build_vec_env([])
-    with pytest.raises(ValueError, match="kind must be one of"):
+    with pytest.raises(ValueError, match="kind must be 'auto' or one of"):
         build_vec_env(_factories(2), "threads")
     with pytest.raises(ValueError, match="at least 2"):
         SplitVecEnv(_factories(1))
     with pytest.raises(ValueError, match="local must be in 1..2"):
         SplitVecEnv(_factories(2), local=3)
+
+
+def test_auto_is_local_on_small_machines_and_split_on_larger_ones() -> None:
+    """``auto`` (``train_ppo.py``'s default): every env in the training process on machines with
+    at most AUTO_LOCAL_MAX_CPUS CPUs, else env 0 there and the others in workers; one env is
+    always a DummyVecEnv; an explicit kind is kept whatever the machine."""
+    assert AUTO_LOCAL_MAX_CPUS == 2
+    assert vec_env_kind("auto", 2, cpus=1) == "local"
+    assert vec_env_kind("auto", 2, cpus=2) == "local"
+    assert vec_env_kind("auto", 4, cpus=2) == "local"
+    assert vec_env_kind("auto", 3, cpus=3) == "split"
+    assert vec_env_kind("auto", 16, cpus=16) == "split"
+    assert vec_env_kind("auto", 1, cpus=16) == "dummy"
+    for kind in VEC_ENV_KINDS:
+        assert vec_env_kind(kind, 2, cpus=1) == vec_env_kind(kind, 2, cpus=64) == kind
+    expected = "local" if (os.cpu_count() or 1) <= AUTO_LOCAL_MAX_CPUS else "split"
+    assert vec_env_kind("auto", 2) == expected  # this machine's CPUs by default
+    vec = build_vec_env(_factories(2), "auto")
+    try:
+        assert isinstance(vec, SplitVecEnv) and vec.n_local == (2 if expected == "local" else 1)
+    finally:
+        vec.close()
 
 
 @pytest.mark.parametrize("local", [1, 2, 3])
