@@ -4,8 +4,8 @@ SB3's ``SubprocVecEnv`` runs every env in its own process. With one env per core
 process (policy forward, PPO updates) and the workers overbook the cores, and on a small VM
 waking a worker costs about as much as one env step (about 1 ms, measured). Here envs 0..k-1
 step in the training process, in the time it would spend waiting, and the others in
-``SubprocVecEnv`` workers meanwhile (``k = 1``: ``--vec-env split``, the default; ``k = n``:
-``local``, no worker). Observations, rewards, dones, infos and ``reset_infos`` are those of
+``SubprocVecEnv`` workers meanwhile (``k = 1``: ``--vec-env split``; ``k = n``: ``local``, no
+worker, what the default ``auto`` is on 2 cores: :data:`AUTO_LOCAL_MAX_CPUS`). Observations, rewards, dones, infos and ``reset_infos`` are those of
 ``SubprocVecEnv`` over the same env constructors, value for value and dtype for dtype (tested).
 The local envs are built with this process's global random states kept
 (:func:`global_rngs_kept`), as in a worker, so a seeded training run gives the same weights

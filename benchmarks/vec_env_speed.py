@@ -1,6 +1,6 @@
 """Env steps per second of PPO's rollout loop with each training vector env (``--vec-env``).
 
-    python benchmarks/vec_env_speed.py [--env CrowdNav-ETH-v0] [--n-envs 2] [--repeats 2]
+    python benchmarks/vec_env_speed.py [--env CrowdNav-ETH-v0] [--n-envs 2] [--repeats 2] [--no-policy]
 
 The loop of a PPO rollout without the buffer: the policy of ``agents/hyperparams/ppo.yml``
 (pedestrian encoder, actor and critic) picks the actions of all envs at once, the vector env
@@ -9,6 +9,8 @@ the forecast memo), warmed up first so the memo is filled as in a long run. Each
 local, subproc) is timed ``--repeats`` times, interleaved; the figure is the median, and the
 ratio is against SB3's ``SubprocVecEnv`` (``subproc``, the reference) measured in the same run.
 Every kind must return the same observations: the script checks their checksums agree.
+``--no-policy`` times the vector env alone: seeded uniform random actions instead of the policy.
+The last line says which kind ``--vec-env auto`` (``train_ppo.py``'s default) is on this machine.
 """
 
 from __future__ import annotations
@@ -26,8 +28,10 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 
-def _time_kind(kind: str, env_id: str, n_envs: int, warmup: int, steps: int) -> tuple[float, str]:
-    """(env steps/s over ``steps`` vector steps after ``warmup``, checksum of the observations)."""
+def _time_kind(kind: str, env_id: str, n_envs: int, warmup: int, steps: int, policy: bool = True
+               ) -> tuple[float, str]:
+    """(env steps/s over ``steps`` vector steps after ``warmup``, checksum of the observations);
+    ``policy`` False: random actions instead of the policy's."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.utils import obs_as_tensor
 
@@ -44,13 +48,18 @@ def _time_kind(kind: str, env_id: str, n_envs: int, warmup: int, steps: int) -> 
     obs = vec.reset()
     digest = hashlib.sha256()
     low, high = vec.action_space.low, vec.action_space.high
+    rng = np.random.default_rng(0)
     t0 = 0.0
     for i in range(warmup + steps):
         if i == warmup:
             t0 = time.perf_counter()
-        with torch.no_grad():
-            actions, _, _ = model.policy(obs_as_tensor(obs, "cpu"))
-        obs, _, _, _ = vec.step(np.clip(actions.numpy(), low, high))
+        if policy:
+            with torch.no_grad():
+                actions, _, _ = model.policy(obs_as_tensor(obs, "cpu"))
+            action = np.clip(actions.numpy(), low, high)
+        else:
+            action = rng.uniform(low, high, (n_envs, *low.shape)).astype(np.float32)
+        obs, _, _, _ = vec.step(action)
         digest.update(obs["robot"].tobytes())
     elapsed = time.perf_counter() - t0
     vec.close()
@@ -64,27 +73,30 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--warmup", type=int, default=1500, help="vector steps before timing (fills the memo)")
     ap.add_argument("--steps", type=int, default=1500, help="timed vector steps")
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--no-policy", action="store_true", help="random actions: the vector env alone")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
-    from agents.split_vec_env import VEC_ENV_KINDS
+    from agents.split_vec_env import VEC_ENV_KINDS, vec_env_kind
 
     rates: dict[str, list[float]] = {kind: [] for kind in VEC_ENV_KINDS}
     sums: set[str] = set()
     for _ in range(a.repeats):
         for kind in VEC_ENV_KINDS:
-            rate, digest = _time_kind(kind, a.env, a.n_envs, a.warmup, a.steps)
+            rate, digest = _time_kind(kind, a.env, a.n_envs, a.warmup, a.steps, not a.no_policy)
             rates[kind].append(rate)
             sums.add(digest)
     if len(sums) != 1:
         raise SystemExit(f"the vector envs returned different observations: {sorted(sums)}")
     ref = float(np.median(rates["subproc"]))
-    result = {"env": a.env, "n_envs": a.n_envs, "cpus": os.cpu_count(), "reference": "subproc",
+    result = {"env": a.env, "n_envs": a.n_envs, "cpus": os.cpu_count(), "policy": not a.no_policy,
+              "auto": vec_env_kind("auto", a.n_envs), "reference": "subproc",
               "env_steps_per_s": {k: round(float(np.median(v)), 1) for k, v in rates.items()},
               "all_runs": {k: [round(x, 1) for x in v] for k, v in rates.items()},
               "ratio_vs_subproc": {k: round(float(np.median(v)) / ref, 3) for k, v in rates.items()}}
     for kind in VEC_ENV_KINDS:
         print(f"{kind:8s} {result['env_steps_per_s'][kind]:7.1f} env steps/s  "
               f"{result['ratio_vs_subproc'][kind]:.2f}x subproc  (runs: {result['all_runs'][kind]})")
+    print(f"--vec-env auto is {result['auto']} here ({result['cpus']} CPUs, {a.n_envs} envs)")
     print(json.dumps(result))
     return result
 
