@@ -5,8 +5,9 @@ process (policy forward, PPO updates) and the workers overbook the cores, and on
 waking a worker costs about as much as one env step (about 1 ms, measured). Here envs 0..k-1
 step in the training process, in the time it would spend waiting, and the others in
 ``SubprocVecEnv`` workers meanwhile (``k = 1``: ``--vec-env split``; ``k = n``: ``local``, no
-worker, what the default ``auto`` is on 2 cores: :data:`AUTO_LOCAL_MAX_CPUS`). Observations, rewards, dones, infos and ``reset_infos`` are those of
-``SubprocVecEnv`` over the same env constructors, value for value and dtype for dtype (tested).
+worker, what the default ``auto`` is on 2 cores: :data:`AUTO_LOCAL_MAX_CPUS`). Observations,
+rewards, dones, infos and ``reset_infos`` are those of ``SubprocVecEnv`` over the same env
+constructors, value for value and dtype for dtype (tested).
 The local envs are built with this process's global random states kept
 (:func:`global_rngs_kept`), as in a worker, so a seeded training run gives the same weights
 with either (tested).
@@ -35,8 +36,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvS
 VEC_ENV_KINDS = ("split", "local", "subproc")
 #: ``auto`` (the default of ``--vec-env``) steps every env in the training process on machines
 #: with at most this many CPUs, else it is ``split``. On 2-core VMs a worker's wake-up costs more
-#: than the env step it runs in parallel: ``local`` measured 1.34x ``split``'s env steps/s in
-#: PPO's rollout loop on session 22's AMD EPYC VM and 0.99x on session 16's
+#: than the env step it runs in parallel: ``local`` measured 1.34x and 1.86x ``split``'s env
+#: steps/s in PPO's rollout loop (two runs) on session 22's AMD EPYC VM and 0.99x on session 16's
 #: (``benchmarks/vec_env_speed.py``); on more cores the workers' parallel steps are kept.
 AUTO_LOCAL_MAX_CPUS = 2
 
