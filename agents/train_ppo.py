@@ -431,7 +431,7 @@ def main(argv: list[str] | None = None) -> Path:
         callback.evaluate_now(0)
         callback.restart_clock()
     log(f"training {env_id} predictor={args.predictor} seed={args.seed} for {timesteps} steps "
-        f"with {n_envs} envs -> {out}")
+        f"with {n_envs} envs ({config['vec_env']} vector env) -> {out}")
     callbacks: list[Any] = [callback]
     if critic_warmup:
         from agents.callbacks import FreezeActor
