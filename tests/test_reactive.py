@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import crowdenv
-from crowdenv.envs.attribution import classify, episode_flags
+from crowdenv.envs.attribution import classify, contact_order, episode_flags
 from crowdenv.envs.config import load_scenario
 from crowdenv.envs.social_metrics import SocialStats
 from crowdenv.sim.avoidance import AvoidanceParams, choose_velocities, time_to_collision
@@ -77,6 +77,46 @@ def test_collision_attribution_rule() -> None:
         "collision_robot_fault": 1.0, "collision_pedestrian_fault": 0.0, "collision_just_appeared": 0.0
     }
     assert sum(episode_flags(None).values()) == 0.0
+
+
+def test_contacts_of_one_step_are_ordered_by_time_then_column() -> None:
+    late, low, high = _contact(5, (0.0, 0.0), time=100.4), _contact(3, (0.0, 0.0)), _contact(4, (0.0, 0.0))
+    assert [c.column for c in sorted([late, high, low], key=contact_order)] == [3, 4, 5]
+
+
+def test_simultaneous_contacts_get_the_same_collision_kind_in_any_reported_order() -> None:
+    """ETH, eval seed 202, goal-seeking: two pedestrians touch the robot in the same substep, one
+    by the robot's fault (column 234), one by the pedestrian's (235). pymunk's report order
+    depends on the env's history of reused bodies; the episode's kind and ``collided_with`` must
+    not (the lower column decides)."""
+    from agents.evaluate import build
+
+    outcomes = []
+    for reverse in (False, True):
+        env, policy = build("goal", "eth")
+        obs, _ = env.reset(seed=202, options={"window": "eval"})
+        world = env.unwrapped.world
+        if reverse:
+            advance = world.advance
+
+            def reported_backwards(*args, **kwargs):  # type: ignore[no-untyped-def]
+                contacts = advance(*args, **kwargs)
+                contacts.states.reverse()
+                contacts.pedestrians.reverse()
+                return contacts
+
+            world.advance = reported_backwards
+        done = False
+        while not done:
+            action, _ = policy.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        columns = sorted(state.column for state in world.contacts.states)
+        outcomes.append((info["collision_kind"], info["collided_with"]))
+        env.close()
+    assert columns == [234, 235]
+    ids = world.replay.ped_ids
+    assert outcomes[0] == outcomes[1] == ("robot", [int(ids[234]), int(ids[235])])
 
 
 def test_social_metrics_known_answers() -> None:

@@ -27,6 +27,14 @@ def track_age(replay: PedestrianReplay, column: int, time: float) -> float:
     return time - float(replay.first_steps[column]) * ANNOTATION_DT
 
 
+def contact_order(contact: ContactState) -> tuple[float, int]:
+    """Sort key of the contacts of one step: the earliest first [s], then the lowest replay column.
+    pymunk reports contacts that begin in the same substep in the order of its spatial index,
+    which depends on the env's history of reused bodies; sorting makes the episode's collision
+    kind the same whatever ran before it in the process (a fresh env or a long-lived one)."""
+    return (contact.time, contact.column)
+
+
 def classify(replay: PedestrianReplay, contact: ContactState) -> str:
     """``"just_appeared"``, ``"robot"`` or ``"pedestrian"`` (the rule of this module)."""
     if track_age(replay, contact.column, contact.time) <= JUST_APPEARED_TIME + 1e-9:

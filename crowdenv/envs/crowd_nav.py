@@ -13,7 +13,7 @@ from gymnasium import spaces
 
 from crowdenv.data.catalog import load_recording
 from crowdenv.data.trajectories import ANNOTATION_DT
-from crowdenv.envs.attribution import classify, episode_flags, track_age
+from crowdenv.envs.attribution import classify, contact_order, episode_flags, track_age
 from crowdenv.envs.config import PredictorConfig, ScenarioConfig, load_scenario
 from crowdenv.envs.episode import EpisodeStats
 from crowdenv.envs.forecast_metrics import OnlineForecastMetrics
@@ -270,7 +270,8 @@ class CrowdNavEnv(gym.Env):
         if contacts.wall:
             collision_kind = "robot"
         intangible = self.cfg.arrivals.intangible_time
-        for state in contacts.states:
+        ordered = sorted(contacts.states, key=contact_order)  # not pymunk's history-dependent order
+        for state in ordered:
             if intangible > 0 and track_age(world.replay, state.column, state.time) <= intangible + 1e-9:
                 self._intangible_contacts += 1  # counted, not a collision
                 continue
@@ -308,9 +309,9 @@ class CrowdNavEnv(gym.Env):
         if self._done and self._online is not None:
             self._online.finish()
         info = self._info(success, collision, truncated, out_of_bounds)
-        if contacts.pedestrians:
+        if ordered:
             replay = world.replay
-            info["collided_with"] = [int(replay.ped_ids[j]) for j in contacts.pedestrians]
+            info["collided_with"] = [int(replay.ped_ids[state.column]) for state in ordered]
         if collision:
             info["collision_kind"] = collision_kind  # "robot", "pedestrian" or "just_appeared"
         if self._done:
