@@ -97,9 +97,7 @@ def test_simultaneous_contacts_get_the_same_collision_kind_in_any_reported_order
         obs, _ = env.reset(seed=202, options={"window": "eval"})
         world = env.unwrapped.world
         if reverse:
-            advance = world.advance
-
-            def reported_backwards(*args, **kwargs):  # type: ignore[no-untyped-def]
+            def reported_backwards(*args, advance=world.advance, **kwargs):  # type: ignore[no-untyped-def]
                 contacts = advance(*args, **kwargs)
                 contacts.states.reverse()
                 contacts.pedestrians.reverse()
