@@ -357,13 +357,14 @@ def episode_results(spec: str, scene: str, seeds: Any, wrap: Any = None, pedestr
 def make_row(scene: str, spec: str, label: str, results: list[dict[str, Any]], wall: float,
              pedestrians: str = "replay", window: str = "eval") -> dict[str, Any]:
     """The table row of one (scene, policy) from its episodes' metrics (``wall``: [s])."""
-    from agents.metrics import summarize
+    from agents.metrics import PER_EPISODE_KEYS, summarize
 
     row = {"scene": scene, "policy": label, "spec": spec, "pedestrians": pedestrians, "window": window,
            **summarize(results), "wall_s": wall}
     row["extra_pred_keys"] = sorted({k for r in results for k in r if k.startswith("pred_")})
-    # per-episode outcomes (JSON only) for paired comparisons between rows
-    row["per_episode"] = {k: [int(r[k]) for r in results] for k in ("success", "collision")}
+    # per-episode outcomes (JSON only) for paired comparisons between rows: success, collision and
+    # the collision's kind (agents.metrics.FAULT_KEYS, exclusive: at most one is 1 per episode)
+    row["per_episode"] = {k: [int(r[k]) for r in results] for k in PER_EPISODE_KEYS}
     return row
 
 

@@ -13,6 +13,8 @@ from threadpoolctl import threadpool_limits
 RATE_KEYS = ("success", "collision", "timeout", "out_of_bounds")
 # who caused the collision (crowdenv.envs.attribution): shares of all episodes
 FAULT_KEYS = ("collision_robot_fault", "collision_pedestrian_fault", "collision_just_appeared")
+# 0/1 outcomes kept per episode in results.json, for paired tests (agents/compare.py)
+PER_EPISODE_KEYS = ("success", "collision", *FAULT_KEYS)
 # social metrics (crowdenv.envs.social_metrics, docs/social_metrics.md) and, in the reactive mode,
 # how far pedestrians deviated from their recordings [m]
 SOCIAL_KEYS = ("spl", "min_ttc", "path_irregularity", "jerk", "space_compliance", "intangible_contacts",

@@ -156,6 +156,41 @@ def test_exact_mcnemar_known_values() -> None:
         compare(rows, ["A", "B"], ["B"])
 
 
+def test_compare_on_collision_kinds_and_their_union() -> None:
+    """``outcomes`` tests any per-episode key; ``k1+k2`` is 1 where either is."""
+    from agents.compare import compare
+
+    a = {"collision": [1, 1, 1, 0], "success": [0, 0, 0, 1], "robot": [1, 0, 0, 0],
+         "ped": [0, 1, 0, 0], "new": [0, 0, 1, 0]}
+    b = {"collision": [0, 0, 1, 1], "success": [1, 1, 0, 0], "robot": [0, 0, 0, 0],
+         "ped": [0, 0, 0, 1], "new": [0, 0, 1, 0]}
+    rows = {"A": {"per_episode": a}, "B": {"per_episode": b}}
+    r = compare(rows, ["A"], ["B"], ["robot+ped", "new"])
+    assert sorted(r) == ["new", "robot+ped"]
+    # A: robot or ped in episodes 0, 1; B: ped in episode 3 -> 2 A-only, 1 B-only
+    assert (r["robot+ped"]["a"], r["robot+ped"]["b"]) == (0.5, 0.25)
+    assert (r["robot+ped"]["only_a"], r["robot+ped"]["only_b"]) == (2, 1)
+    assert r["new"]["only_a"] == r["new"]["only_b"] == 0 and r["new"]["p"] == 1.0
+    with pytest.raises(KeyError, match="'fault'.*evaluate again"):
+        compare(rows, ["A"], ["B"], ["robot+fault"])
+    assert compare(rows, ["A"], ["B"]).keys() == {"collision", "success"}  # the default
+
+
+def test_compare_command_line_outcomes(tmp_path: Path) -> None:
+    from agents.compare import main
+
+    rows = [{"scene": "eth", "policy": p, "per_episode": {"collision": c, "success": [1 - x for x in c],
+                                                           "collision_robot_fault": c}}
+            for p, c in (("A", [1, 1, 0]), ("B", [0, 0, 0]))]
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps({"rows": rows}))
+    text = main(["--results", str(path), "--a", "A", "--b", "B", "--outcomes", "collision_robot_fault"])
+    assert text.splitlines()[:2] == ["| comparison (eth) | collision_robot_fault |", "|---|---|"]
+    assert "0.667 vs 0.000, p = 0.500" in text
+    default = main(["--results", str(path), "--a", "A", "--b", "B"])
+    assert default.splitlines()[0] == "| comparison (eth) | collision | success |"
+
+
 def test_linear_schedules_from_hyperparams() -> None:
     from agents.train_ppo import load_hyperparams, resolve_schedules
 
@@ -303,10 +338,19 @@ def test_evaluate_few_episodes_writes_tables(tmp_path: Path) -> None:
     labels = {r["policy"] for r in rows}
     assert labels >= {"goal-seeking", "ORCA"}
     assert any(label.startswith("PPO (none, seed 0") for label in labels), labels
+    kinds = ("collision_robot_fault", "collision_pedestrian_fault", "collision_just_appeared")
+    collided = 0
     for r in rows:
         assert r["episodes"] == 3
         assert abs(r["success"] + r["collision"] + r["timeout"] + r["out_of_bounds"] - 1.0) < 1e-9
         assert r["collision_lo"] <= r["collision"] <= r["collision_hi"]
+        # the per-episode kinds: exclusive, one per collision, and averaging to the row's shares
+        per = r["per_episode"]
+        assert [sum(k) for k in zip(*(per[k] for k in kinds), strict=True)] == per["collision"]
+        for k in ("success", "collision", *kinds):
+            assert len(per[k]) == 3 and sum(per[k]) / 3 == pytest.approx(r[k])
+        collided += sum(per["collision"])
+    assert collided > 0  # the check above saw at least one collision's kind
     data = json.loads((tmp_path / "results.json").read_text())
     assert len(data["rows"]) == len(rows)
     assert (tmp_path / "results.csv").is_file()
