@@ -425,7 +425,7 @@ def _rate(row: dict[str, Any], key: str) -> str:
 def paired_p(rows: list[dict[str, Any]], reference: str = REFERENCE_SPEC) -> dict[int, dict[str, float]]:
     """Exact McNemar p of every row against the ``reference`` spec's row of its scene (same
     episodes), for collision and success; rows of scenes without the reference are left out."""
-    from agents.compare import mcnemar_exact
+    from agents.compare import OUTCOMES, mcnemar_exact
 
     ref = {r["scene"]: r for r in rows if r["spec"] == reference and "per_episode" in r}
     out: dict[int, dict[str, float]] = {}
@@ -435,8 +435,7 @@ def paired_p(rows: list[dict[str, Any]], reference: str = REFERENCE_SPEC) -> dic
             continue
         if len(base["per_episode"]["collision"]) != len(r["per_episode"]["collision"]):
             continue
-        out[i] = {k: mcnemar_exact(r["per_episode"][k], base["per_episode"][k])[2]
-                  for k in ("collision", "success")}
+        out[i] = {k: mcnemar_exact(r["per_episode"][k], base["per_episode"][k])[2] for k in OUTCOMES}
     return out
 
 
