@@ -332,13 +332,13 @@ def test_shipped_policies_exist_for_eth_with_and_without_forecasts() -> None:
 @pytest.mark.usefixtures("real_data")
 def test_evaluate_few_episodes_writes_tables(tmp_path: Path) -> None:
     from agents.evaluate import main
+    from agents.metrics import FAULT_KEYS as kinds
 
     rows = main(["--scenes", "eth", "--episodes", "3", "--out", str(tmp_path), "--policies", *_specs()])
     assert len(rows) == len(_specs())
     labels = {r["policy"] for r in rows}
     assert labels >= {"goal-seeking", "ORCA"}
     assert any(label.startswith("PPO (none, seed 0") for label in labels), labels
-    kinds = ("collision_robot_fault", "collision_pedestrian_fault", "collision_just_appeared")
     collided = 0
     for r in rows:
         assert r["episodes"] == 3
