@@ -333,6 +333,7 @@ def test_shipped_policies_exist_for_eth_with_and_without_forecasts() -> None:
 def test_evaluate_few_episodes_writes_tables(tmp_path: Path) -> None:
     from agents.evaluate import main
     from agents.metrics import FAULT_KEYS as kinds
+    from agents.metrics import PER_EPISODE_KEYS
 
     rows = main(["--scenes", "eth", "--episodes", "3", "--out", str(tmp_path), "--policies", *_specs()])
     assert len(rows) == len(_specs())
@@ -347,7 +348,7 @@ def test_evaluate_few_episodes_writes_tables(tmp_path: Path) -> None:
         # the per-episode kinds: exclusive, one per collision, and averaging to the row's shares
         per = r["per_episode"]
         assert [sum(k) for k in zip(*(per[k] for k in kinds), strict=True)] == per["collision"]
-        for k in ("success", "collision", *kinds):
+        for k in PER_EPISODE_KEYS:
             assert len(per[k]) == 3 and sum(per[k]) / 3 == pytest.approx(r[k])
         collided += sum(per["collision"])
     assert collided > 0  # the check above saw at least one collision's kind
