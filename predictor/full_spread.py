@@ -1,21 +1,29 @@
-"""The spread of full-history clouds in the online protocol (a measured experiment: the shipped
-weights keep bin 8 as trained; "Tried: a full-history spread" in docs/predictor.md).
+"""The centre and spread of full-history clouds in the online protocol (stage 7 of the shipped
+weights; docs/predictor.md, "Full histories: recentring and spread").
 
-Agents seen for all 8 frames (bin 8) get the model's input noise times ``observed_noise[7]``
-and the per-agent velocity drift ``observed_drift[7]`` (std = base [m/s] + factor x last
-observed speed [m/s], added as offset x lead time) of :class:`predictor.inference.Forecaster`.
-Both are chosen here on the online-protocol **val** points of a split, against the reference
-the robot would otherwise use: constant velocity with its default velocity noise
-(:class:`predictor.constant_velocity.ConstantVelocityPredictor`).
+Agents seen for all 8 frames (bin 8) get, from :class:`predictor.inference.Forecaster`, the
+recentring toward the constant-velocity path ``observed_anchor[7]`` (weight in [0, 1]), the
+model's input noise times ``observed_noise[7]`` and the per-agent velocity drift
+``observed_drift[7]`` (std = base [m/s] + factor x last observed speed [m/s], added as offset x
+lead time). The three are chosen together here, on a grid, on the online-protocol **val**
+points of a split, against the reference the robot would otherwise use: constant velocity with
+its default velocity noise (:class:`predictor.constant_velocity.ConstantVelocityPredictor`).
 
-Objective: the largest of three ratios to that reference, bin-8 best-of-20 ADE, bin-8 FDE and
-the pooled AMD (Table-1 reading), so the chosen point has the widest uniform margin over
-constant velocity in accuracy and in calibration at once. Table 1 (the model alone, full-history
-windows) does not read these settings.
+Objective: the largest of three bin-8 ratios to that reference, best-of-20 ADE, FDE and AMD
+(Table-1 reading), so the chosen point has the widest uniform margin over constant velocity in
+accuracy and in calibration at once; ties go to the smaller sum of the three. It is adopted
+only if it beats constant velocity on all three (objective < 1); otherwise bin 8 keeps its
+settings (ETH, whose full-history FDE stays above constant velocity's at every grid point that
+widens its clouds). Bin-8 AMD, not the
+pooled one: the val pools hold far more short histories than the held-out scenes' recordings,
+so a pooled val AMD would reward another trade-off than the one the test pools need. The grid
+holds the trained setting (weight 0, factor 1, no drift). Table 1 (the model alone,
+full-history windows) does not read these settings.
 """
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -23,9 +31,10 @@ import numpy as np
 from predictor.inference import Forecaster
 from predictor.online import OnlinePoints
 
-FULL_NOISE_FACTORS = (0.0, 0.25, 0.5, 0.75, 1.0)  # x the model's input noise, bin 8
-FULL_DRIFT_BASES = (0.1, 0.15, 0.2, 0.25)  # [m/s]
-FULL_DRIFT_PER_SPEED = (0.1, 0.2)  # [1] (x the agent's last observed speed)
+FULL_ANCHORS = (0.0, 0.5, 1.0)  # recentring weights toward the constant-velocity path, bin 8
+FULL_NOISE_FACTORS = (1.0, 1.25, 1.5, 1.75)  # x the model's input noise, bin 8
+FULL_DRIFT_BASES = (0.0, 0.1, 0.15)  # [m/s]
+FULL_DRIFT_PER_SPEED = (0.0, 0.1)  # [1] (x the agent's last observed speed)
 FULL_BIN = "8"  # the online protocol's key of agents seen for all 8 frames
 
 
@@ -36,28 +45,29 @@ def _summary(result: dict) -> dict[str, dict[str, float]]:
 
 
 def ratio_objective(result: dict, reference: dict) -> tuple[float, dict[str, float]]:
-    """(largest ratio, ratios) of bin-8 ADE, bin-8 FDE and pooled AMD of an online evaluation
-    ``result`` to the ``reference``'s (:func:`predictor.online.evaluate_online` dicts)."""
-    r = {
-        "ade": result[FULL_BIN]["ade"] / reference[FULL_BIN]["ade"],
-        "fde": result[FULL_BIN]["fde"] / reference[FULL_BIN]["fde"],
-        "amd": result["all"]["amd"] / reference["all"]["amd"],
-    }
+    """(largest ratio, ratios) of bin-8 ADE, FDE and AMD of an online evaluation ``result`` to
+    the ``reference``'s (:func:`predictor.online.evaluate_online` dicts); inf if any is not
+    finite."""
+    r = {m: result[FULL_BIN][m] / reference[FULL_BIN][m] for m in ("ade", "fde", "amd")}
     vals = np.array(list(r.values()))
     return (float(vals.max()) if np.isfinite(vals).all() else float("inf")), r
 
 
 def calibrate_full_spread(
     forecaster: Forecaster, points: OnlinePoints, *,
-    factors: tuple[float, ...] = FULL_NOISE_FACTORS, bases: tuple[float, ...] = FULL_DRIFT_BASES,
+    anchors: tuple[float, ...] = FULL_ANCHORS, factors: tuple[float, ...] = FULL_NOISE_FACTORS,
+    bases: tuple[float, ...] = FULL_DRIFT_BASES,
     per_speed: tuple[float, ...] = FULL_DRIFT_PER_SPEED, target_scenes: int = 300,
     seed: int = 0,
 ) -> dict:
-    """Choose bin 8's noise factor and drift (grid ``factors`` x ``bases`` x ``per_speed``) that
-    minimise :func:`ratio_objective` against constant velocity on about ``target_scenes``
-    evenly spaced scenes of ``points`` (the same random draws for every grid point). Bins 1..7
-    keep the forecaster's settings. Sets the forecaster's bin-8 entries; returns the choice
-    (``noise``, ``drift`` = [base, per_speed]), the reference's metrics and the table."""
+    """Choose bin 8's recentring weight, noise factor and drift (grid ``anchors`` x ``factors``
+    x ``bases`` x ``per_speed``) that minimise :func:`ratio_objective` against constant
+    velocity (ties: the smaller sum of the ratios) on about ``target_scenes`` evenly spaced
+    scenes of ``points`` (the same random draws for every grid point). The choice is adopted
+    only if it beats the reference on all three (objective < 1); otherwise bin 8 keeps the
+    forecaster's settings. Bins 1..7 keep theirs. Sets the forecaster's bin-8 entries; returns
+    the result (``anchor``, ``noise``, ``drift`` = [base, per_speed], ``adopted``), the
+    reference's metrics and the table."""
     from predictor.constant_velocity import ConstantVelocityPredictor
     from predictor.online import evaluate_online
 
@@ -69,45 +79,59 @@ def calibrate_full_spread(
     t_obs = len(noise)
     drift = (np.zeros((t_obs, 2)) if fc.observed_drift is None
              else np.array(fc.observed_drift, dtype=np.float64))
+    anchor = (np.zeros(t_obs) if fc.observed_anchor is None
+              else np.array(fc.observed_anchor, dtype=np.float64))
+    entry = (fc.observed_anchor, fc.observed_noise, fc.observed_drift)
     rows = []
-    for f in factors:
-        for base in bases:
-            for k in per_speed:
-                noise[-1] = f
-                drift[-1] = (base, k)
-                fc.observed_noise = noise.copy()
-                fc.observed_drift = drift.copy()
-                r = evaluate_online(pts, fc.predict, seed=seed)
-                worst, ratios = ratio_objective(r, ref)
-                rows.append({"noise": f, "base": base, "per_speed": k, "objective": worst,
-                             **{f"ratio_{m}": v for m, v in ratios.items()}, **_summary(r)})
-                print(f"full-history noise x{f:g}, drift {base:g} m/s + {k:g} x speed: "
-                      f"largest ratio to CV {worst:.3f} (ADE {ratios['ade']:.3f}, FDE "
-                      f"{ratios['fde']:.3f}, pooled AMD {ratios['amd']:.3f})", flush=True)
-    best = min(rows, key=lambda row: row["objective"])
-    noise[-1] = best["noise"]
-    drift[-1] = (best["base"], best["per_speed"])
-    fc.observed_noise = noise
-    fc.observed_drift = drift
-    return {"noise": float(best["noise"]), "drift": [float(best["base"]), float(best["per_speed"])],
-            "objective": best["objective"], "reference": _summary(ref), "rows": rows}
+    for w, f, base, k in itertools.product(anchors, factors, bases, per_speed):
+        anchor[-1], noise[-1], drift[-1] = w, f, (base, k)
+        fc.observed_anchor, fc.observed_noise, fc.observed_drift = (
+            anchor.copy(), noise.copy(), drift.copy())
+        r = evaluate_online(pts, fc.predict, seed=seed)
+        worst, ratios = ratio_objective(r, ref)
+        rows.append({"anchor": w, "noise": f, "base": base, "per_speed": k, "objective": worst,
+                     "ratio_sum": float(sum(ratios.values())),
+                     **{f"ratio_{m}": v for m, v in ratios.items()}, **_summary(r)})
+        print(f"full histories: recentring {w:g}, noise x{f:g}, drift {base:g} m/s + {k:g} x "
+              f"speed: largest ratio to CV {worst:.3f} (ADE {ratios['ade']:.3f}, FDE "
+              f"{ratios['fde']:.3f}, AMD {ratios['amd']:.3f})", flush=True)
+    best = min(rows, key=lambda row: (row["objective"], row["ratio_sum"]))
+    adopted = best["objective"] < 1.0  # beats the reference on all three
+    if adopted:
+        anchor[-1], noise[-1], drift[-1] = (
+            best["anchor"], best["noise"], (best["base"], best["per_speed"]))
+        fc.observed_anchor, fc.observed_noise, fc.observed_drift = anchor, noise, drift
+    else:  # no grid point beats it: the settings the forecaster came with, as they were
+        fc.observed_anchor, fc.observed_noise, fc.observed_drift = entry
+    return {"anchor": float(0.0 if fc.observed_anchor is None else fc.observed_anchor[-1]),
+            "noise": float(fc.observed_noise[-1]),
+            "drift": [0.0, 0.0] if fc.observed_drift is None else [
+                float(x) for x in fc.observed_drift[-1]],
+            "adopted": bool(adopted), "objective": best["objective"],
+            "reference": _summary(ref), "rows": rows}
 
 
 def calibrate_full_spread_file(path: Path, split: str) -> dict:
-    """Choose bin 8's spread for the weights file ``path`` (trained with ``split`` held out) on
-    ``split``'s online val points and store it in the file's meta (``observed_noise[7]``,
-    ``observed_drift[7]``, the table under ``full_spread_calibration``; rewritten atomically;
-    the model's weights are unchanged)."""
+    """Choose bin 8's centre and spread for the weights file ``path`` (trained with ``split``
+    held out) on ``split``'s online val points and store them in the file's meta
+    (``observed_anchor[7]``, ``observed_noise[7]``, ``observed_drift[7]``, the table under
+    ``full_spread_calibration``; rewritten atomically; the model's weights are unchanged)."""
     from predictor.checkpoint import update_meta
     from predictor.inference import load_pretrained
     from predictor.online import load_points
 
     fc = load_pretrained(split, path=path)
     cal = calibrate_full_spread(fc, load_points(split, "val"))
-    update_meta(path, {
-        "observed_noise": [float(x) for x in fc.observed_noise],
-        "observed_drift": [[float(a), float(b)] for a, b in fc.observed_drift],
-        "full_spread_calibration": {k: cal[k] for k in ("objective", "reference", "rows")}})
-    print(f"full histories: noise x{cal['noise']:g}, drift {cal['drift'][0]:g} m/s + "
-          f"{cal['drift'][1]:g} x speed (largest ratio to CV {cal['objective']:.3f}) -> {path}")
+    updates: dict = {"full_spread_calibration": {
+        k: cal[k] for k in ("adopted", "objective", "reference", "rows")}}
+    if cal["adopted"]:
+        updates.update({
+            "observed_noise": [float(x) for x in fc.observed_noise],
+            "observed_drift": [[float(a), float(b)] for a, b in fc.observed_drift],
+            "observed_anchor": [float(x) for x in fc.observed_anchor]})
+    update_meta(path, updates)
+    print(("" if cal["adopted"] else "kept (no grid point beats constant velocity): ")
+          + f"full histories: recentring {cal['anchor']:g}, noise x{cal['noise']:g}, drift "
+          f"{cal['drift'][0]:g} m/s + {cal['drift'][1]:g} x speed (largest ratio to CV "
+          f"{cal['objective']:.3f}) -> {path}")
     return cal

@@ -363,7 +363,8 @@ def calibrate_observed_noise(
 ) -> dict:
     """Per observed-frame bin 1..7, the factor on the (already calibrated) input noise that
     minimises that bin's (AMD + AMV)/2 + (ADE + FDE)/2 on the online-protocol val points
-    (:class:`predictor.inference.Forecaster` ``observed_noise``; bin 8 stays 1).
+    (:class:`predictor.inference.Forecaster` ``observed_noise``; bin 8 is set to 1: run
+    :mod:`predictor.full_spread` after this).
 
     Each factor is tried for bins 1..7 at once (one evaluation per factor); returns the
     chosen 8 factors and the table."""
@@ -418,10 +419,10 @@ def calibrate_observed_drift(
 ) -> dict:
     """Per observed-frame bin 1..7, the per-agent velocity drift (base [m/s], per unit of
     speed; :class:`predictor.inference.Forecaster` ``observed_drift``; bin 8, the full
-    histories of Table 1, stays 0) that minimises that bin's (AMD + AMV)/2 + (ADE + FDE)/2 on
-    the online-protocol val points, on top of the forecaster's calibrated input noise; with
-    ``anchors``, jointly with the weight of the recentring toward constant velocity
-    (``observed_anchor``; bin 8 stays 0).
+    histories, is set to 0: run :mod:`predictor.full_spread` after this) that minimises that
+    bin's (AMD + AMV)/2 + (ADE + FDE)/2 on the online-protocol val points, on top of the
+    forecaster's calibrated input noise; with ``anchors``, jointly with the weight of the
+    recentring toward constant velocity (``observed_anchor``; bin 8 set to 0 likewise).
 
     A bin's samples depend only on its own agents' drift and anchor, so each grid point is
     tried for bins 1..7 at once (one evaluation per point, the same random draws for every
@@ -560,9 +561,10 @@ def main(argv: list[str] | None = None) -> None:
                    help="only choose the per-observed-frame velocity drift (bins 1..7) of this "
                         "weights file on the split's online val points, stored in its meta")
     p.add_argument("--calibrate-full", type=Path, default=None, metavar="WEIGHTS",
-                   help="choose the full-history (bin 8) noise factor and drift of this weights "
-                        "file on the split's online val points against constant velocity and "
-                        "store them in it (an experiment, predictor.full_spread)")
+                   help="choose the full-history (bin 8) recentring, noise factor and drift of "
+                        "this weights file on the split's online val points against constant "
+                        "velocity and store them in it (stage 7, predictor.full_spread; run it "
+                        "after --calibrate-drift, which resets bin 8)")
     p.add_argument("--calibrate-speed", type=Path, default=None, metavar="WEIGHTS",
                    help="only set the speed reference of this weights file (stage 5: faster "
                         "agents are forecast slowed down to it and scaled back) to the "

@@ -1,6 +1,6 @@
-"""The full-history (bin 8) spread of the online forecasts (``predictor.full_spread``): its
-objective against constant velocity, the calibration's choice on a case with a known answer,
-and ``observed=None`` reading bin 8."""
+"""The full-history (bin 8) centre and spread of the online forecasts
+(``predictor.full_spread``): its objective against constant velocity, the calibration's choices
+on cases with a known answer, the shipped files' settings, and ``observed=None`` reading bin 8."""
 
 from __future__ import annotations
 
@@ -20,17 +20,20 @@ def _model() -> SocialImplicit:
     return load_pretrained("eth").model
 
 
-def _result(ade: float, fde: float, amd: float) -> dict:
-    return {"8": {"ade": ade, "fde": fde}, "all": {"amd": amd}}
+def _result(ade: float, fde: float, amd: float, pooled_amd: float = 5.0) -> dict:
+    return {"8": {"ade": ade, "fde": fde, "amd": amd, "amv": 1.0},
+            "all": {"ade": 1.0, "fde": 2.0, "amd": pooled_amd, "amv": 1.0}}
 
 
-def test_objective_is_the_largest_ratio_to_the_reference() -> None:
+def test_objective_is_the_largest_bin_8_ratio_to_the_reference() -> None:
     ref = _result(0.4, 0.8, 1.0)
     worst, r = ratio_objective(_result(0.3, 0.6, 1.1), ref)
     assert r == pytest.approx({"ade": 0.75, "fde": 0.75, "amd": 1.1})
     assert worst == pytest.approx(1.1)
     assert ratio_objective(_result(0.2, 0.8, 0.5), ref)[0] == pytest.approx(1.0)
     assert math.isinf(ratio_objective(_result(0.2, 0.4, float("nan")), ref)[0])
+    # the pooled AMD (bins 1..7 too) is not part of it
+    assert ratio_objective(_result(0.3, 0.6, 0.9, 50.0), ref)[0] == pytest.approx(0.9)
 
 
 def _points(fc: Forecaster, drift: float, n_sc: int = 16, per: int = 6) -> OnlinePoints:
@@ -57,9 +60,9 @@ def test_calibration_picks_the_spread_the_truth_has() -> None:
                     observed_drift=[[0.1, 0.05]] * 7 + [[0.0, 0.0]])
     pts = _points(fc, 0.3)
     fc.observed_noise = np.array([2.0] * 7 + [1.0])
-    cal = calibrate_full_spread(fc, pts, factors=(0.0,), bases=(0.02, 0.3, 3.0),
+    cal = calibrate_full_spread(fc, pts, anchors=(0.0,), factors=(0.0,), bases=(0.02, 0.3, 3.0),
                                 per_speed=(0.0, 1.0), target_scenes=pts.num_scenes)
-    assert cal["noise"] == 0.0 and cal["drift"] == [0.3, 0.0]
+    assert cal["anchor"] == 0.0 and cal["noise"] == 0.0 and cal["drift"] == [0.3, 0.0]
     assert [(r["base"], r["per_speed"]) for r in cal["rows"]] == [
         (0.02, 0.0), (0.02, 1.0), (0.3, 0.0), (0.3, 1.0), (3.0, 0.0), (3.0, 1.0)]
     assert cal["objective"] == min(r["objective"] for r in cal["rows"])
@@ -69,7 +72,94 @@ def test_calibration_picks_the_spread_the_truth_has() -> None:
     r = evaluate_online(pts, fc.predict)
     best = min(cal["rows"], key=lambda row: row["objective"])
     assert best["bin8"]["ade"] == pytest.approx(r["8"]["ade"])
+    assert best["bin8"]["amd"] == pytest.approx(r["8"]["amd"])
     assert best["all"]["amd"] == pytest.approx(r["all"]["amd"])
+
+
+def test_calibration_recentres_on_the_path_the_truth_follows() -> None:
+    """The truth follows the constant-velocity path (plus 0.05 m/s of velocity scatter), which
+    the model's noise-free path does not: with the spread fixed at that scatter (noise x0,
+    drift 0.05 m/s), recentring weight 1 scores best, then 0.5, then 0. (Such tight clouds
+    lose to constant velocity's 0.3 m/s on AMD, so nothing is adopted.)"""
+    fc = Forecaster(_model(), observed_noise=[1.0] * 8, observed_anchor=[0.0] * 8)
+    rng = np.random.default_rng(5)
+    n_sc, per = 16, 6
+    step = rng.normal(scale=0.3, size=(n_sc * per, 1, 2)) + [0.4, 0.1]  # walking [m per 0.4 s]
+    hist = np.cumsum(np.repeat(step, 8, axis=1), axis=1)
+    lead = (np.arange(1, 13) * DT)[None, :, None]
+    cv_path = hist[:, -1:, :] + (hist[:, -1:, :] - hist[:, -2:-1, :]) / DT * lead
+    fut = cv_path + rng.normal(size=(len(hist), 1, 2)) * 0.05 * lead
+    pts = OnlinePoints(hist, fut, np.full(len(hist), 8), np.repeat(np.arange(n_sc), per),
+                       np.arange(0, n_sc * per + 1, per), np.arange(n_sc))
+    cal = calibrate_full_spread(fc, pts, anchors=(0.0, 0.5, 1.0), factors=(0.0,), bases=(0.05,),
+                                per_speed=(0.0,), target_scenes=n_sc)
+    assert [r["anchor"] for r in cal["rows"]] == [0.0, 0.5, 1.0]
+    ade = [r["ratio_ade"] for r in cal["rows"]]
+    objective = [r["objective"] for r in cal["rows"]]
+    assert ade[2] < ade[1] < ade[0] and objective[2] < objective[1] < objective[0]
+    assert not cal["adopted"] and not fc.observed_anchor.any()
+
+
+def test_ties_go_to_the_smaller_sum_of_ratios(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two grid points with the same largest ratio (0.9): the one with the smaller sum of
+    ratios (the second) is chosen."""
+    import predictor.online as online
+
+    ref = _result(1.0, 1.0, 1.0)
+    results = iter([ref, _result(0.9, 0.9, 0.8), _result(0.5, 0.9, 0.5)])  # CV first
+    monkeypatch.setattr(online, "evaluate_online", lambda *args, **kwargs: next(results))
+    fc = Forecaster(_model())
+    cal = calibrate_full_spread(fc, _points(fc, 0.3), anchors=(0.0, 1.0), factors=(1.0,),
+                                bases=(0.0,), per_speed=(0.0,), target_scenes=16)
+    assert [r["objective"] for r in cal["rows"]] == pytest.approx([0.9, 0.9])
+    assert cal["adopted"] and cal["anchor"] == 1.0 and fc.observed_anchor[-1] == 1.0
+
+
+def test_shipped_files_carry_their_full_history_choice() -> None:
+    """Each shipped file's bin-8 recentring, noise factor and drift are the calibration row it
+    stores (``full_spread_calibration``) with the smallest objective, where that row beats
+    constant velocity (objective < 1); elsewhere bin 8 is as trained (no recentring, factor 1,
+    no drift)."""
+    import json
+
+    import torch
+
+    from predictor.train import WEIGHTS_DIR
+
+    adopted = {}
+    for split in ("eth", "hotel", "univ", "zara1", "zara2"):
+        meta = json.loads(torch.load(WEIGHTS_DIR / f"{split}.pt", map_location="cpu",
+                                     weights_only=True)["meta"])
+        cal = meta["full_spread_calibration"]
+        rows = cal["rows"]
+        assert len(rows) == 72 and {r["anchor"] for r in rows} == {0.0, 0.5, 1.0}
+        best = min(rows, key=lambda r: (r["objective"], r["ratio_sum"]))
+        assert cal["objective"] == best["objective"]
+        assert cal["adopted"] == (best["objective"] < 1.0)
+        adopted[split] = cal["adopted"]
+        want = ((best["anchor"], best["noise"], [best["base"], best["per_speed"]])
+                if cal["adopted"] else (0.0, 1.0, [0.0, 0.0]))
+        fc = load_pretrained(split)
+        assert fc.observed_anchor[-1] == want[0]
+        assert fc.observed_noise[-1] == want[1]
+        np.testing.assert_array_equal(fc.observed_drift[-1], want[2])
+    assert sum(adopted.values()) >= 3, adopted
+
+
+def test_nothing_beats_the_reference_keeps_the_forecaster() -> None:
+    """A grid whose every point loses to constant velocity (a 3 m/s drift spreads the 20
+    samples far too thin) leaves the forecaster's settings as they were, objects included, so
+    its samples are the same bit for bit."""
+    fc = Forecaster(_model(), observed_noise=[2.0] * 7 + [1.0])
+    pts = _points(fc, 0.3)
+    fc.observed_noise = np.array([2.0] * 7 + [1.0])
+    before = fc.predict(pts.histories, 20, 7, observed=pts.observed)
+    cal = calibrate_full_spread(fc, pts, anchors=(0.0,), factors=(1.0,), bases=(3.0,),
+                                per_speed=(0.0,), target_scenes=pts.num_scenes)
+    assert not cal["adopted"] and cal["objective"] > 1.0
+    assert fc.observed_drift is None and fc.observed_anchor is None
+    assert cal["anchor"] == 0.0 and cal["noise"] == 1.0 and cal["drift"] == [0.0, 0.0]
+    np.testing.assert_array_equal(fc.predict(pts.histories, 20, 7, observed=pts.observed), before)
 
 
 def test_no_counts_read_bin_8() -> None:
