@@ -1,5 +1,7 @@
-"""The centre and spread of full-history clouds in the online protocol (stage 7 of the shipped
-weights; docs/predictor.md, "Full histories: recentring and spread").
+"""The centre and spread of full-history clouds in the online protocol: an experiment, not
+shipped (the shipped weights keep bin 8 as trained; docs/predictor.md, "Tried: full histories
+recentred and widened (stage 7)": it meets the pooled-AMD target on every split and costs the
+MPC on Univ 0.855 -> 0.625 success).
 
 Agents seen for all 8 frames (bin 8) get, from :class:`predictor.inference.Forecaster`, the
 recentring toward the constant-velocity path ``observed_anchor[7]`` (weight in [0, 1]), the
@@ -13,10 +15,9 @@ Objective: the largest of three bin-8 ratios to that reference, best-of-20 ADE, 
 (Table-1 reading), so the chosen point has the widest uniform margin over constant velocity in
 accuracy and in calibration at once; ties go to the smaller sum of the three. It is adopted
 only if it beats constant velocity on all three (objective < 1); otherwise bin 8 keeps its
-settings (ETH, whose full-history FDE stays above constant velocity's at every grid point that
-widens its clouds). Bin-8 AMD, not the
-pooled one: the val pools hold far more short histories than the held-out scenes' recordings,
-so a pooled val AMD would reward another trade-off than the one the test pools need. The grid
+settings. Bin-8 AMD, not the pooled one: the val pools hold far more short histories than the
+held-out scenes' recordings, so a pooled val AMD would reward another trade-off than the one
+the test pools need. The grid
 holds the trained setting (weight 0, factor 1, no drift). Table 1 (the model alone,
 full-history windows) does not read these settings.
 """

@@ -563,8 +563,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--calibrate-full", type=Path, default=None, metavar="WEIGHTS",
                    help="choose the full-history (bin 8) recentring, noise factor and drift of "
                         "this weights file on the split's online val points against constant "
-                        "velocity and store them in it (stage 7, predictor.full_spread; run it "
-                        "after --calibrate-drift, which resets bin 8)")
+                        "velocity and store them in it (an experiment, not shipped: "
+                        "predictor.full_spread; run it after --calibrate-drift, which resets bin 8)")
     p.add_argument("--calibrate-speed", type=Path, default=None, metavar="WEIGHTS",
                    help="only set the speed reference of this weights file (stage 5: faster "
                         "agents are forecast slowed down to it and scaled back) to the "

@@ -1,6 +1,7 @@
 """The full-history (bin 8) centre and spread of the online forecasts
 (``predictor.full_spread``): its objective against constant velocity, the calibration's choices
-on cases with a known answer, the shipped files' settings, and ``observed=None`` reading bin 8."""
+on cases with a known answer, that the shipped files keep bin 8 as trained, and ``observed=None``
+reading bin 8."""
 
 from __future__ import annotations
 
@@ -115,35 +116,13 @@ def test_ties_go_to_the_smaller_sum_of_ratios(monkeypatch: pytest.MonkeyPatch) -
     assert cal["adopted"] and cal["anchor"] == 1.0 and fc.observed_anchor[-1] == 1.0
 
 
-def test_shipped_files_carry_their_full_history_choice() -> None:
-    """Each shipped file's bin-8 recentring, noise factor and drift are the calibration row it
-    stores (``full_spread_calibration``) with the smallest objective, where that row beats
-    constant velocity (objective < 1); elsewhere bin 8 is as trained (no recentring, factor 1,
-    no drift)."""
-    import json
-
-    import torch
-
-    from predictor.train import WEIGHTS_DIR
-
-    adopted = {}
+def test_shipped_files_keep_full_histories_as_trained() -> None:
+    """The shipped files do not carry the experiment's choice: bin 8 has no recentring, noise
+    factor 1 and no drift (docs/predictor.md, "Tried: full histories recentred and widened")."""
     for split in ("eth", "hotel", "univ", "zara1", "zara2"):
-        meta = json.loads(torch.load(WEIGHTS_DIR / f"{split}.pt", map_location="cpu",
-                                     weights_only=True)["meta"])
-        cal = meta["full_spread_calibration"]
-        rows = cal["rows"]
-        assert len(rows) == 72 and {r["anchor"] for r in rows} == {0.0, 0.5, 1.0}
-        best = min(rows, key=lambda r: (r["objective"], r["ratio_sum"]))
-        assert cal["objective"] == best["objective"]
-        assert cal["adopted"] == (best["objective"] < 1.0)
-        adopted[split] = cal["adopted"]
-        want = ((best["anchor"], best["noise"], [best["base"], best["per_speed"]])
-                if cal["adopted"] else (0.0, 1.0, [0.0, 0.0]))
         fc = load_pretrained(split)
-        assert fc.observed_anchor[-1] == want[0]
-        assert fc.observed_noise[-1] == want[1]
-        np.testing.assert_array_equal(fc.observed_drift[-1], want[2])
-    assert sum(adopted.values()) >= 3, adopted
+        assert fc.observed_anchor[-1] == 0.0 and fc.observed_noise[-1] == 1.0
+        assert not fc.observed_drift[-1].any()
 
 
 def test_nothing_beats_the_reference_keeps_the_forecaster() -> None:

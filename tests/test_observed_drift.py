@@ -95,7 +95,7 @@ def test_shipped_weights_carry_their_drift(tmp_path) -> None:
         ck = torch.load(WEIGHTS_DIR / f"{split}.pt", map_location="cpu", weights_only=True)
         meta = json.loads(ck["meta"])
         drift = load_pretrained(split).observed_drift
-        assert drift is not None and drift.shape == (8, 2)  # bin 8: test_full_spread.py
+        assert drift is not None and drift.shape == (8, 2) and not drift[-1].any()
         np.testing.assert_array_equal(drift, meta["observed_drift"])
         del meta["observed_drift"]
         ck["meta"] = json.dumps(meta)
@@ -211,8 +211,7 @@ def test_joint_calibration_picks_the_anchor_the_truth_follows() -> None:
 
 def test_shipped_weights_carry_their_anchor(tmp_path) -> None:
     """``load_pretrained`` reads ``observed_anchor`` from the weights' meta (bin 8, the full
-    histories, is chosen by ``predictor.full_spread``: test_full_spread.py); files without it
-    (older weights) get none."""
+    histories of Table 1, at 0); files without it (older weights) get none."""
     import json
 
     from predictor.inference import load_pretrained
@@ -222,7 +221,7 @@ def test_shipped_weights_carry_their_anchor(tmp_path) -> None:
         ck = torch.load(WEIGHTS_DIR / f"{split}.pt", map_location="cpu", weights_only=True)
         meta = json.loads(ck["meta"])
         anchor = load_pretrained(split).observed_anchor
-        assert anchor is not None and anchor.shape == (8,)
+        assert anchor is not None and anchor.shape == (8,) and anchor[-1] == 0.0
         np.testing.assert_array_equal(anchor, meta["observed_anchor"])
         del meta["observed_anchor"]
         ck["meta"] = json.dumps(meta)

@@ -272,7 +272,7 @@ def test_full_noise_sets_the_full_history_factor_only() -> None:
     from predictor.online_report import _sampler
 
     shipped = load_pretrained("zara2")
-    assert shipped.observed_noise[-1] != 0.5  # the shipped factor: test_full_spread.py
+    assert shipped.observed_noise[-1] == 1.0  # the shipped files keep full histories as trained
     a = argparse.Namespace(weights=None, noise_factor=1.0, cv_noise=0.3, full_drift=[0.15, 0.2],
                            full_noise=0.5)
     fc = _sampler("ours", "zara2", a).__self__
