@@ -17,9 +17,8 @@ accuracy and in calibration at once; ties go to the smaller sum of the three. It
 only if it beats constant velocity on all three (objective < 1); otherwise bin 8 keeps its
 settings. Bin-8 AMD, not the pooled one: the val pools hold far more short histories than the
 held-out scenes' recordings, so a pooled val AMD would reward another trade-off than the one
-the test pools need. The grid
-holds the trained setting (weight 0, factor 1, no drift). Table 1 (the model alone,
-full-history windows) does not read these settings.
+the test pools need. The grid holds the trained setting (weight 0, factor 1, no drift).
+Table 1 (the model alone, full-history windows) does not read these settings.
 """
 
 from __future__ import annotations
