@@ -81,7 +81,8 @@ def calibrate_full_spread(
              else np.array(fc.observed_drift, dtype=np.float64))
     anchor = (np.zeros(t_obs) if fc.observed_anchor is None
               else np.array(fc.observed_anchor, dtype=np.float64))
-    entry = (fc.observed_anchor, fc.observed_noise, fc.observed_drift)
+    entry = (fc.observed_anchor, fc.observed_noise, fc.observed_drift)  # restored if not adopted
+    entry_bin8 = (float(anchor[-1]), float(noise[-1]), [float(x) for x in drift[-1]])
     rows = []
     for w, f, base, k in itertools.product(anchors, factors, bases, per_speed):
         anchor[-1], noise[-1], drift[-1] = w, f, (base, k)
@@ -103,12 +104,10 @@ def calibrate_full_spread(
         fc.observed_anchor, fc.observed_noise, fc.observed_drift = anchor, noise, drift
     else:  # no grid point beats it: the settings the forecaster came with, as they were
         fc.observed_anchor, fc.observed_noise, fc.observed_drift = entry
-    return {"anchor": float(0.0 if fc.observed_anchor is None else fc.observed_anchor[-1]),
-            "noise": float(fc.observed_noise[-1]),
-            "drift": [0.0, 0.0] if fc.observed_drift is None else [
-                float(x) for x in fc.observed_drift[-1]],
-            "adopted": bool(adopted), "objective": best["objective"],
-            "reference": _summary(ref), "rows": rows}
+    w, f, d = ((float(best["anchor"]), float(best["noise"]),
+                [float(best["base"]), float(best["per_speed"])]) if adopted else entry_bin8)
+    return {"anchor": w, "noise": f, "drift": d, "adopted": bool(adopted),
+            "objective": best["objective"], "reference": _summary(ref), "rows": rows}
 
 
 def calibrate_full_spread_file(path: Path, split: str) -> dict:
