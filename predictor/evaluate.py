@@ -227,6 +227,10 @@ def main(argv: list[str] | None = None) -> None:
                    help="comma list of ours, official (table1 default ours,official) and cv "
                         "(online default ours,official,cv)")
     p.add_argument("--bon-samples", type=int, default=20)
+    p.add_argument("--bon-draws", type=int, default=1,
+                   help="online only: average each point's best-of-N ADE/FDE over this many "
+                        "independent draws and report each bin's standard error and ours - CV "
+                        "with its z (default 1: one draw, the tables as published)")
     p.add_argument("--dist-samples", type=int, default=1000, help="0 skips AMD/AMV/KDE")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--scene-stride", type=int, default=1,
@@ -247,6 +251,8 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"--full-drift: two scales >= 0, --protocol online only; got {a.full_drift}")
     if a.full_noise is not None and (a.protocol != "online" or a.full_noise < 0):
         raise SystemExit(f"--full-noise: a factor >= 0, --protocol online only; got {a.full_noise}")
+    if a.bon_draws < 1 or (a.bon_draws > 1 and a.protocol != "online"):
+        raise SystemExit(f"--bon-draws: an integer >= 1, > 1 with --protocol online only; got {a.bon_draws}")
     torch.set_num_threads(a.threads)
     splits = list(SPLITS) if a.split == "all" else a.split.split(",")
     for s in splits:

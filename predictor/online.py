@@ -9,7 +9,10 @@ actually observed (1 .. 8, 8 meaning "8 or more"). All points of one step form o
 
 Per model and per bin (and pooled over all bins):
 
-* best-of-``bon_samples`` ADE/FDE [m] averaged over points;
+* best-of-``bon_samples`` ADE/FDE [m] averaged over points; with ``bon_draws`` = K > 1,
+  each point's best-of-``bon_samples`` is averaged over K independent draws (a lower-variance
+  estimate of the same expectation) and every bin also gets the standard error of its mean
+  over the draws (``ade_se``, ``fde_se``: the sampling noise, the data being fixed);
 * AMD/AMV from ``dist_samples`` samples, Table-1 reading (:func:`predictor.metrics.amd_amv`:
   BIC-selected GMM per point; per scene, AMD = mean Mahalanobis distance, AMV = largest
   eigenvalue of the scene-averaged GMM covariance [m^2]; then averaged over scenes, a bin's
@@ -259,6 +262,7 @@ def evaluate_online(
     sample: SampleFn,
     *,
     bon_samples: int = 20,
+    bon_draws: int = 1,
     dist_samples: int = 1000,
     seed: int = 0,
     max_components: int = 4,
@@ -266,12 +270,21 @@ def evaluate_online(
 ) -> dict[str, dict[str, float]]:
     """Per-bin (keys "1" .. "8") and pooled ("all") metrics of one model on ``points``.
 
-    ``dist_samples = 0`` skips AMD/AMV/KDE (NaN). Samples for the distribution metrics are
-    drawn in chunks of about ``chunk_agents`` points (memory: A x 12 x S x 2 float32).
+    ``bon_draws`` independent best-of-``bon_samples`` draws per point, drawn one after the other
+    from one generator (the first is the ``bon_draws = 1`` result); ADE/FDE are their mean and,
+    for ``bon_draws`` > 1, ``ade_se``/``fde_se`` the standard errors of each bin's mean over the
+    draws (NaN for one draw). ``dist_samples = 0`` skips AMD/AMV/KDE (NaN). Samples for the
+    distribution metrics are drawn in chunks of about ``chunk_agents`` points (memory:
+    A x 12 x S x 2 float32).
     """
+    if bon_draws < 1:
+        raise ValueError(f"bon_draws must be >= 1, got {bon_draws}")
     rng = np.random.default_rng(seed)
-    smp = sample_scenes(points, sample, bon_samples, rng)
-    ade, fde = best_of_n(points.futures, smp)
+    draws = [best_of_n(points.futures, sample_scenes(points, sample, bon_samples, rng))
+             for _ in range(bon_draws)]
+    ade_d = np.stack([d[0] for d in draws])  # (K, A) [m]
+    fde_d = np.stack([d[1] for d in draws])
+    ade, fde = ade_d.mean(0), fde_d.mean(0)
     n, t = points.futures.shape[:2]
     md = np.full((n, t), np.nan)
     cov = np.zeros((n, t, 2, 2))
@@ -292,9 +305,44 @@ def evaluate_online(
             )
             i, q = j, q + 1
     pm = PointMetrics(ade, fde, md, cov, nll, gauss)
-    res = {str(b): aggregate(pm, points.scene, points.observed == b) for b in BINS}
-    res["all"] = aggregate(pm, points.scene, np.ones(n, dtype=bool))
+    selections = {str(b): points.observed == b for b in BINS}
+    selections["all"] = np.ones(n, dtype=bool)
+    res = {}
+    for key, sel in selections.items():
+        res[key] = aggregate(pm, points.scene, sel)
+        res[key]["ade_se"] = draw_standard_error(ade_d, sel)
+        res[key]["fde_se"] = draw_standard_error(fde_d, sel)
     return res
+
+
+def draw_standard_error(values: np.ndarray, select: np.ndarray) -> float:
+    """Standard error [m] of the mean over the points ``select`` (A,) bool, from the spread of
+    that mean across independent draws ``values`` (K, A); NaN for K < 2 or no point."""
+    k = values.shape[0]
+    if k < 2 or not select.any():
+        return float("nan")
+    return float(values[:, select].mean(1).std(ddof=1) / np.sqrt(k))
+
+
+def compare_bins(
+    ours: dict[str, dict[str, float]], reference: dict[str, dict[str, float]],
+    bins: Sequence[str] = tuple(str(b) for b in BINS[1:]),
+) -> dict[str, dict[str, float]]:
+    """Per bin: ``ours`` minus ``reference`` best-of-N ADE and FDE [m] (negative: ours better),
+    each with its standard error from the two results' draw errors (independent draws) and the
+    ratio z = difference / error (NaN without repeated draws). Both are
+    :func:`evaluate_online` results of the same points."""
+    out = {}
+    for b in bins:
+        row = {}
+        for m in ("ade", "fde"):
+            diff = ours[b][m] - reference[b][m]
+            se = float(np.hypot(ours[b].get(f"{m}_se", np.nan), reference[b].get(f"{m}_se", np.nan)))
+            row[f"d_{m}"] = float(diff)
+            row[f"d_{m}_se"] = se
+            row[f"z_{m}"] = float(diff / se) if se > 0 else float("nan")
+        out[b] = row
+    return out
 
 
 def load_points(split: str, part: str = "test") -> OnlinePoints:

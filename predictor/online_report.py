@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from predictor.constant_velocity import ConstantVelocityPredictor
-from predictor.online import BINS, evaluate_online, load_points
+from predictor.online import BINS, compare_bins, evaluate_online, load_points
 
 MODEL_LABELS = {"ours": "ours", "official": "official", "cv": "CV"}
 
@@ -77,6 +77,28 @@ def summary_table(all_res: dict[str, dict[str, dict[str, dict[str, float]]]]) ->
     return "\n".join(lines) + "\n"
 
 
+def comparison_table(all_res: dict[str, dict[str, dict[str, dict[str, float]]]],
+                     draws: int) -> str:
+    """Markdown: per split and bin with 2+ observed frames, ours - CV best-of-N ADE and FDE
+    [m] with standard errors over ``draws`` draws and their z; a bin is lost where either
+    difference is >= 0."""
+    lines = [f"Ours - CV, best-of-N ADE / FDE [m] +- standard error over {draws} draws (z); "
+             "negative: ours better.", "",
+             "| split | " + " | ".join(str(b) for b in BINS[1:]) + " | lost (z > 2 in either) |",
+             "|---|" + "---|" * len(BINS[1:]) + "---|"]
+    for s, res in all_res.items():
+        cmp = compare_bins(res["ours"], res["cv"])
+        cells, lost = [], []
+        for b, r in cmp.items():
+            cells.append(" / ".join(f"{r[f'd_{m}']:+.3f}+-{r[f'd_{m}_se']:.3f} ({r[f'z_{m}']:+.1f})"
+                                    for m in ("ade", "fde")))
+            if r["d_ade"] >= 0 or r["d_fde"] >= 0:
+                sig = r["z_ade"] > 2 or r["z_fde"] > 2
+                lost.append(f"{b}{' (z > 2)' if sig else ''}")
+        lines.append(f"| {s} | " + " | ".join(cells) + f" | {', '.join(lost) or 'none'} |")
+    return "\n".join(lines) + "\n"
+
+
 def plot_bins(all_res: dict[str, dict], path: Path) -> None:
     """Best-of-20 ADE, AMD and the 90 % coverage per observed-frame bin, one column of panels
     per split (PNG; needs matplotlib, the ``plot`` extra: skipped with a note without it)."""
@@ -128,7 +150,8 @@ def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
         for m in models:
             t1 = time.perf_counter()
             all_res[s][m] = evaluate_online(
-                pts, _sampler(m, s, a), bon_samples=a.bon_samples, dist_samples=a.dist_samples,
+                pts, _sampler(m, s, a), bon_samples=a.bon_samples, bon_draws=a.bon_draws,
+                dist_samples=a.dist_samples,
                 seed=a.seed,
             )
             timing[s][m] = round(time.perf_counter() - t1, 2)
@@ -138,7 +161,8 @@ def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
                   f"KDE {r['kde']:.2f} coverage 50/90 % {r['cover50']:.3f}/{r['cover90']:.3f} "
                   f"({timing[s][m]:.1f} s)", flush=True)
     total = time.perf_counter() - t_all
-    md = [f"Online protocol ({a.part}): cells ADE/FDE best of {a.bon_samples} [m], AMD/AMV "
+    md = [f"Online protocol ({a.part}): cells ADE/FDE best of {a.bon_samples} [m]"
+          + ("" if a.bon_draws == 1 else f" (mean of {a.bon_draws} draws)") + ", AMD/AMV "
           f"(Table-1 reading, {a.dist_samples} samples), KDE NLL [nats], coverage of the central "
           f"50 % / 90 % regions of the samples' Gaussian fit (calibrated: 0.50/0.90); CV noise "
           f"{a.cv_noise} m/s; our noise factors x{a.noise_factor:g}"
@@ -147,6 +171,8 @@ def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
           + ("" if a.full_noise is None else f"; full-history noise factor {a.full_noise:g}")
           + ".", ""]
     md.append(summary_table(all_res))
+    if a.bon_draws > 1 and "ours" in models and "cv" in models:
+        md.append(comparison_table(all_res, a.bon_draws))
     for s in splits:
         md.append(split_table(s, all_res[s]))
     md.append(f"Run time {total:.0f} s ({len(splits)} splits, models {', '.join(models)}).\n")
@@ -159,7 +185,8 @@ def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
     tmp.replace(base.with_suffix(".md"))
     tmp = base.with_suffix(".json.tmp")
     tmp.write_text(json.dumps({
-        "part": a.part, "bon_samples": a.bon_samples, "dist_samples": a.dist_samples,
+        "part": a.part, "bon_samples": a.bon_samples, "bon_draws": a.bon_draws,
+        "dist_samples": a.dist_samples,
         "seed": a.seed, "cv_noise": a.cv_noise, "noise_factor": a.noise_factor,
         "full_drift": a.full_drift, "full_noise": a.full_noise,
         "seconds": round(total, 1), "timing": timing,

@@ -15,9 +15,12 @@ from predictor.online import (
     BINS,
     PointMetrics,
     aggregate,
+    best_of_n,
+    compare_bins,
     concat_points,
     evaluate_online,
     points_of_recording,
+    sample_scenes,
 )
 
 
@@ -106,6 +109,48 @@ def test_online_metrics_known_answer_and_cv_beats_standing() -> None:
     assert np.isfinite(noisy["all"]["amd"]) and np.isfinite(noisy["all"]["kde"])
     amv_expected = (0.3 * 0.4) ** 2 * np.mean(t**2)  # scene-averaged covariance of x_t
     assert noisy["8"]["amv"] == pytest.approx(amv_expected, rel=0.25)
+
+
+def test_repeated_best_of_n_draws_known_answer() -> None:
+    rec, _ = _walkers()
+    pts = points_of_recording(rec)
+    cv3 = ConstantVelocityPredictor(noise_std=0.3)
+
+    def noisy(h: np.ndarray, s: int, rng: np.random.Generator, o: np.ndarray) -> np.ndarray:
+        return cv3.predict(h, s, rng)
+
+    one = evaluate_online(pts, noisy, dist_samples=0, seed=3)
+    two = evaluate_online(pts, noisy, dist_samples=0, seed=3, bon_draws=2)
+    # the draws come one after the other from one generator: the first is the one-draw result
+    rng = np.random.default_rng(3)
+    d1 = best_of_n(pts.futures, sample_scenes(pts, noisy, 20, rng))
+    d2 = best_of_n(pts.futures, sample_scenes(pts, noisy, 20, rng))
+    assert one["all"]["fde"] == pytest.approx(d1[1].mean())
+    assert two["all"]["ade"] == pytest.approx((d1[0].mean() + d2[0].mean()) / 2)
+    assert two["all"]["fde"] == pytest.approx((d1[1].mean() + d2[1].mean()) / 2)
+    # standard error of the mean over two draws: |m1 - m2| / 2
+    assert two["all"]["fde_se"] == pytest.approx(abs(d1[1].mean() - d2[1].mean()) / 2)
+    assert np.isnan(one["all"]["ade_se"]) and one["all"]["ade"] == pytest.approx(d1[0].mean())
+    sel = pts.observed == 8
+    assert two["8"]["ade_se"] == pytest.approx(abs(d1[0][sel].mean() - d2[0][sel].mean()) / 2)
+    # a noise-free forecaster: every draw is the same, no error
+    cv0 = ConstantVelocityPredictor(noise_std=0.0)
+    still = evaluate_online(pts, lambda h, s, r, o: cv0.predict(h, s, r), dist_samples=0,
+                            bon_draws=3)
+    assert still["all"]["ade_se"] == 0.0
+    with pytest.raises(ValueError, match="bon_draws"):
+        evaluate_online(pts, noisy, dist_samples=0, bon_draws=0)
+
+
+def test_compare_bins_known_answer() -> None:
+    ours = {"2": {"ade": 0.30, "fde": 0.50, "ade_se": 0.003, "fde_se": 0.004}}
+    ref = {"2": {"ade": 0.32, "fde": 0.49, "ade_se": 0.004, "fde_se": 0.003}}
+    r = compare_bins(ours, ref, bins=("2",))["2"]
+    assert r["d_ade"] == pytest.approx(-0.02) and r["d_fde"] == pytest.approx(0.01)
+    assert r["d_ade_se"] == pytest.approx(0.005) and r["d_fde_se"] == pytest.approx(0.005)
+    assert r["z_ade"] == pytest.approx(-4.0) and r["z_fde"] == pytest.approx(2.0)
+    bare = compare_bins({"2": {"ade": 0.3, "fde": 0.5}}, {"2": {"ade": 0.3, "fde": 0.4}}, bins=("2",))
+    assert np.isnan(bare["2"]["z_fde"]) and bare["2"]["d_fde"] == pytest.approx(0.1)
 
 
 def test_aggregate_per_scene_known_answer() -> None:
