@@ -565,6 +565,11 @@ def main(argv: list[str] | None = None) -> None:
                         "this weights file on the split's online val points against constant "
                         "velocity and store them in it (an experiment, not shipped: "
                         "predictor.full_spread; run it after --calibrate-drift, which resets bin 8)")
+    p.add_argument("--calibrate-short", type=Path, default=None, metavar="WEIGHTS",
+                   help="choose one recentring and drift for agents seen 2..7 frames of this "
+                        "weights file for the largest best-of-20 ratio to constant velocity on "
+                        "the split's online val points, adopted only if better than its own "
+                        "(stage 8: predictor.short_accuracy; run it after --calibrate-drift)")
     p.add_argument("--calibrate-speed", type=Path, default=None, metavar="WEIGHTS",
                    help="only set the speed reference of this weights file (stage 5: faster "
                         "agents are forecast slowed down to it and scaled back) to the "
@@ -601,6 +606,11 @@ def main(argv: list[str] | None = None) -> None:
         from predictor.speed_range import calibrate_crowd_speed_file
 
         calibrate_crowd_speed_file(a.calibrate_crowd_speed, a.split)
+        return
+    if a.calibrate_short is not None:
+        from predictor.short_accuracy import calibrate_short_accuracy_file
+
+        calibrate_short_accuracy_file(a.calibrate_short, a.split)
         return
     if a.calibrate_full is not None:
         from predictor.full_spread import calibrate_full_spread_file
