@@ -29,6 +29,7 @@ import numpy as np
 
 from predictor.inference import Forecaster
 from predictor.online import OnlinePoints
+from predictor.short_history_grid import ANCHOR_WEIGHTS, DRIFT_BASES, DRIFT_PER_SPEED
 
 SHORT_BINS = tuple(str(b) for b in range(2, 8))  #: online-protocol keys of 2..7 observed frames
 SHORT_DRAWS = 10  #: best-of-20 draws averaged per point while choosing
@@ -61,14 +62,13 @@ def calibrate_short_accuracy(
     amd_scenes: int = 300, seed: int = 0,
 ) -> dict:
     """Choose one recentring weight and drift for bins 2..7 (grid ``anchors`` x ``bases`` x
-    ``per_speed``; default stage 4's grid, :data:`predictor.train.ANCHOR_WEIGHTS` etc.) by
+    ``per_speed``; default stage 4's grid, :mod:`predictor.short_history_grid`) by
     :func:`worst_ratio` against constant velocity on all of ``points``, with the adoption rule
     of the module docstring. Sets the forecaster's settings if adopted; returns ``adopted``,
     ``anchor``, ``drift`` (the chosen row's, or the entry's bin-2 values when kept), the
     objectives of the incumbent and the best row, the AMD check and the table."""
     from predictor.constant_velocity import ConstantVelocityPredictor
     from predictor.online import evaluate_online
-    from predictor.train import ANCHOR_WEIGHTS, DRIFT_BASES, DRIFT_PER_SPEED
 
     anchors = ANCHOR_WEIGHTS if anchors is None else anchors
     bases = DRIFT_BASES if bases is None else bases

@@ -37,6 +37,7 @@ from predictor.data import (
 )
 from predictor.losses import LossWeights, social_loss
 from predictor.model import SocialImplicit, noise_sigmas_for
+from predictor.short_history_grid import ANCHOR_WEIGHTS, DRIFT_BASES, DRIFT_PER_SPEED
 
 WEIGHTS_DIR = Path(__file__).with_name("weights")
 
@@ -406,10 +407,6 @@ def _best_per_bin(rows: list[dict], t_obs: int) -> list[dict | None]:
     return best
 
 
-DRIFT_BASES = (0.0, 0.05, 0.1, 0.2, 0.3)  # [m/s] tried by calibrate_observed_drift
-DRIFT_PER_SPEED = (0.0, 0.05, 0.1, 0.2)  # [1] (x the agent's last observed speed)
-ANCHOR_WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # recentring toward constant velocity, tried with
-# the drift by calibrate_observed_drift(anchors=...) (--calibrate-drift ... --anchor)
 
 
 def calibrate_observed_drift(
