@@ -81,10 +81,11 @@ def comparison_table(all_res: dict[str, dict[str, dict[str, dict[str, float]]]],
                      draws: int) -> str:
     """Markdown: per split and bin with 2+ observed frames, ours - CV best-of-N ADE and FDE
     [m] with standard errors over ``draws`` draws and their z; a bin is lost where either
-    difference is >= 0."""
+    difference is >= 0, and the loss is marked significant where that difference's z > 2."""
     lines = [f"Ours - CV, best-of-N ADE / FDE [m] +- standard error over {draws} draws (z); "
              "negative: ours better.", "",
-             "| split | " + " | ".join(str(b) for b in BINS[1:]) + " | lost (z > 2 in either) |",
+             "| split | " + " | ".join(str(b) for b in BINS[1:])
+             + " | bins lost (either difference >= 0; marked where z > 2) |",
              "|---|" + "---|" * len(BINS[1:]) + "---|"]
     for s, res in all_res.items():
         cmp = compare_bins(res["ours"], res["cv"])

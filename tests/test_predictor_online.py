@@ -348,3 +348,24 @@ def test_online_report_writes_coverage(tmp_path) -> None:  # noqa: ANN001
     text = (tmp_path / "online_test_hotel.md").read_text()
     assert "coverage" in text and f"<br>{res['all']['cover50']:.2f}/{res['all']['cover90']:.2f}" in text
     assert (tmp_path / "online_test_hotel.png").stat().st_size > 0
+
+
+def test_comparison_table_marks_lost_bins() -> None:
+    """The repeated-draw report: a bin is lost where either difference is >= 0, marked where
+    that loss is beyond 2 standard errors; bins without losses read "none"."""
+    from predictor.online_report import comparison_table
+
+    def res(fde: dict[str, float]) -> dict[str, dict[str, float]]:
+        return {str(b): {"ade": 0.3, "fde": fde.get(str(b), 0.5), "ade_se": 0.003,
+                         "fde_se": 0.003} for b in BINS}
+
+    cv = res({})
+    ours = res({"2": 0.52, "3": 0.501, **{str(b): 0.45 for b in range(4, 9)}})
+    ours = {b: {**r, "ade": 0.29} for b, r in ours.items()}
+    better = {b: {**r, "ade": 0.2} for b, r in res({str(b): 0.4 for b in BINS}).items()}
+    text = comparison_table({"eth": {"ours": ours, "cv": cv},
+                             "hotel": {"ours": better, "cv": cv}}, 50)
+    rows = {line.split("|")[1].strip(): line.split("|")[-2].strip()
+            for line in text.splitlines() if line.startswith("| eth") or line.startswith("| hotel")}
+    assert rows == {"eth": "2 (z > 2), 3", "hotel": "none"}
+    assert "over 50 draws" in text
