@@ -80,13 +80,20 @@ def test_online_points_windowing_and_bins() -> None:
     assert len(both) == 40 and both.num_scenes == 36 and both.starts[-1] == 40
 
 
+def _cv_sampler(noise_std: float):
+    """Constant velocity with ``noise_std`` [m/s] as an online-protocol sample function."""
+    cv = ConstantVelocityPredictor(noise_std=noise_std)
+
+    def sample(h: np.ndarray, s: int, rng: np.random.Generator, observed: np.ndarray) -> np.ndarray:
+        return cv.predict(h, s, rng)
+
+    return sample
+
+
 def test_online_metrics_known_answer_and_cv_beats_standing() -> None:
     rec, v = _walkers()
     pts = points_of_recording(rec)
-    cv0 = ConstantVelocityPredictor(noise_std=0.0)
-
-    def cv(h: np.ndarray, s: int, rng: np.random.Generator, observed: np.ndarray) -> np.ndarray:
-        return cv0.predict(h, s, rng)
+    cv = _cv_sampler(0.0)
 
     def stand(h: np.ndarray, s: int, rng: np.random.Generator, obs: np.ndarray) -> np.ndarray:
         return np.repeat(h[:, -1][:, None, None, :], 12, 1).repeat(s, 2)
@@ -114,10 +121,7 @@ def test_online_metrics_known_answer_and_cv_beats_standing() -> None:
 def test_repeated_best_of_n_draws_known_answer() -> None:
     rec, _ = _walkers()
     pts = points_of_recording(rec)
-    cv3 = ConstantVelocityPredictor(noise_std=0.3)
-
-    def noisy(h: np.ndarray, s: int, rng: np.random.Generator, o: np.ndarray) -> np.ndarray:
-        return cv3.predict(h, s, rng)
+    noisy = _cv_sampler(0.3)
 
     one = evaluate_online(pts, noisy, dist_samples=0, seed=3)
     two = evaluate_online(pts, noisy, dist_samples=0, seed=3, bon_draws=2)
@@ -134,9 +138,7 @@ def test_repeated_best_of_n_draws_known_answer() -> None:
     sel = pts.observed == 8
     assert two["8"]["ade_se"] == pytest.approx(abs(d1[0][sel].mean() - d2[0][sel].mean()) / 2)
     # a noise-free forecaster: every draw is the same, no error
-    cv0 = ConstantVelocityPredictor(noise_std=0.0)
-    still = evaluate_online(pts, lambda h, s, r, o: cv0.predict(h, s, r), dist_samples=0,
-                            bon_draws=3)
+    still = evaluate_online(pts, _cv_sampler(0.0), dist_samples=0, bon_draws=3)
     assert still["all"]["ade_se"] == 0.0
     with pytest.raises(ValueError, match="bon_draws"):
         evaluate_online(pts, noisy, dist_samples=0, bon_draws=0)
