@@ -33,6 +33,7 @@ from predictor.short_history_grid import ANCHOR_WEIGHTS, DRIFT_BASES, DRIFT_PER_
 
 SHORT_BINS = tuple(str(b) for b in range(2, 8))  #: online-protocol keys of 2..7 observed frames
 SHORT_DRAWS = 10  #: best-of-20 draws averaged per point while choosing
+_SHORT = slice(int(SHORT_BINS[0]) - 1, int(SHORT_BINS[-1]))  # their rows in the (8, ...) settings
 
 
 def worst_ratio(result: dict, reference: dict, bins: tuple[str, ...] = SHORT_BINS
@@ -50,15 +51,15 @@ def _set_short(fc: Forecaster, anchor: np.ndarray, drift: np.ndarray, w: float, 
     """Give bins 2..7 recentring ``w`` and drift (``base`` [m/s], ``k``) on top of the entry
     arrays ``anchor`` (8,) and ``drift`` (8, 2), which are not modified."""
     a, d = anchor.copy(), drift.copy()
-    a[1:7] = w
-    d[1:7] = (base, k)
+    a[_SHORT] = w
+    d[_SHORT] = (base, k)
     fc.observed_anchor, fc.observed_drift = a, d
 
 
 def calibrate_short_accuracy(
     forecaster: Forecaster, points: OnlinePoints, *,
-    anchors: tuple[float, ...] | None = None, bases: tuple[float, ...] | None = None,
-    per_speed: tuple[float, ...] | None = None, draws: int = SHORT_DRAWS,
+    anchors: tuple[float, ...] = ANCHOR_WEIGHTS, bases: tuple[float, ...] = DRIFT_BASES,
+    per_speed: tuple[float, ...] = DRIFT_PER_SPEED, draws: int = SHORT_DRAWS,
     amd_scenes: int = 300, seed: int = 0,
 ) -> dict:
     """Choose one recentring weight and drift for bins 2..7 (grid ``anchors`` x ``bases`` x
@@ -70,9 +71,6 @@ def calibrate_short_accuracy(
     from predictor.constant_velocity import ConstantVelocityPredictor
     from predictor.online import evaluate_online
 
-    anchors = ANCHOR_WEIGHTS if anchors is None else anchors
-    bases = DRIFT_BASES if bases is None else bases
-    per_speed = DRIFT_PER_SPEED if per_speed is None else per_speed
     cv = ConstantVelocityPredictor()
 
     def cv_fn(h: np.ndarray, s: int, rng: np.random.Generator, observed: np.ndarray) -> np.ndarray:
@@ -119,7 +117,7 @@ def calibrate_short_accuracy(
         w, d = float(best["anchor"]), [float(best["base"]), float(best["per_speed"])]
     else:  # the settings the forecaster came with, objects included
         fc.observed_anchor, fc.observed_drift = entry
-        w, d = float(anchor[1]), [float(x) for x in drift[1]]
+        w, d = float(anchor[_SHORT][0]), [float(x) for x in drift[_SHORT][0]]
     return {"adopted": adopted, "anchor": w, "drift": d, "draws": draws,
             "incumbent_objective": incumbent[0], "objective": best["objective"], "amd": amd,
             "rows": rows}
