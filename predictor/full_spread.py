@@ -73,7 +73,7 @@ def calibrate_full_spread(
 
     pts = points.every_nth_scene(max(1, points.num_scenes // target_scenes))
     cv = ConstantVelocityPredictor()
-    ref = evaluate_online(pts, lambda h, s, rng, observed: cv.predict(h, s, rng), seed=seed)
+    ref = evaluate_online(pts, cv.predict, seed=seed)
     fc = forecaster
     noise = np.array(fc.observed_noise, dtype=np.float64)
     t_obs = len(noise)

@@ -37,7 +37,7 @@ def _sampler(name: str, split: str, a: argparse.Namespace):
         return load_official(split).predict
     if name == "cv":
         cv = ConstantVelocityPredictor(noise_std=a.cv_noise)
-        return lambda h, s, rng, observed: cv.predict(h, s, rng)
+        return cv.predict
     raise SystemExit(f"unknown model {name!r}; expected ours, official, cv")
 
 

@@ -71,11 +71,7 @@ def calibrate_short_accuracy(
     from predictor.constant_velocity import ConstantVelocityPredictor
     from predictor.online import evaluate_online
 
-    cv = ConstantVelocityPredictor()
-
-    def cv_fn(h: np.ndarray, s: int, rng: np.random.Generator, observed: np.ndarray) -> np.ndarray:
-        return cv.predict(h, s, rng)
-
+    cv_fn = ConstantVelocityPredictor().predict  # a SampleFn: it accepts the observed counts
     def accuracy(fn) -> dict:
         return evaluate_online(points, fn, dist_samples=0, bon_draws=draws, seed=seed)
 

@@ -407,8 +407,6 @@ def _best_per_bin(rows: list[dict], t_obs: int) -> list[dict | None]:
     return best
 
 
-
-
 def calibrate_observed_drift(
     forecaster: object, points: object, *,
     bases: tuple[float, ...] = DRIFT_BASES, per_speed: tuple[float, ...] = DRIFT_PER_SPEED,

@@ -81,13 +81,9 @@ def test_online_points_windowing_and_bins() -> None:
 
 
 def _cv_sampler(noise_std: float):
-    """Constant velocity with ``noise_std`` [m/s] as an online-protocol sample function."""
-    cv = ConstantVelocityPredictor(noise_std=noise_std)
-
-    def sample(h: np.ndarray, s: int, rng: np.random.Generator, observed: np.ndarray) -> np.ndarray:
-        return cv.predict(h, s, rng)
-
-    return sample
+    """Constant velocity with ``noise_std`` [m/s] as an online-protocol sample function (its
+    ``predict`` takes, and ignores, the observed counts)."""
+    return ConstantVelocityPredictor(noise_std=noise_std).predict
 
 
 def test_online_metrics_known_answer_and_cv_beats_standing() -> None:
@@ -110,9 +106,7 @@ def test_online_metrics_known_answer_and_cv_beats_standing() -> None:
     assert r_cv["all"]["count"] == 20
     assert r_cv["all"]["ade"] == pytest.approx(3 * v * t.mean() / 20)
     # with noise the distribution metrics are finite and AMV is the noise's spread
-    cv3 = ConstantVelocityPredictor(noise_std=0.3)
-    noisy = evaluate_online(pts, lambda h, s, r, o: cv3.predict(h, s, r),
-                            dist_samples=200, max_components=1)
+    noisy = evaluate_online(pts, _cv_sampler(0.3), dist_samples=200, max_components=1)
     assert np.isfinite(noisy["all"]["amd"]) and np.isfinite(noisy["all"]["kde"])
     amv_expected = (0.3 * 0.4) ** 2 * np.mean(t**2)  # scene-averaged covariance of x_t
     assert noisy["8"]["amv"] == pytest.approx(amv_expected, rel=0.25)
