@@ -251,15 +251,21 @@ def parse_dotted_set(items: list[str] | None, option: str = "--env-set") -> dict
 
 def parse_planner_set(items: list[str] | None, option: str = "--planner-set") -> dict[str, Any]:
     """``["safety_margin=0.2", "chance_threshold=0"]`` -> MPC settings (values read as YAML,
-    checked by :func:`agents.planners.mpc_params`); a clear error naming ``option`` and a
-    malformed item."""
+    checked by :func:`agents.planners.mpc_params`); an item that is the name of a preset
+    (:data:`agents.planners.mpc.PRESETS`, e.g. ``recourse``) gives its settings, and later items
+    override them; a clear error naming ``option`` and a malformed item."""
     from agents.planners import mpc_params
+    from agents.planners.mpc import PRESETS
 
     out: dict[str, Any] = {}
     for item in items or []:
+        if item in PRESETS:
+            out.update({k: list(v) if isinstance(v, tuple) else v for k, v in PRESETS[item].items()})
+            continue
         key, sep, value = item.partition("=")
         if not sep or not key or "." in key:
-            raise ValueError(f"{option} {item!r}: expected KEY=VALUE (an MpcParams field)")
+            raise ValueError(f"{option} {item!r}: expected KEY=VALUE (an MpcParams field) or a "
+                             f"preset ({', '.join(PRESETS)})")
         out[key] = yaml.safe_load(value)
     mpc_params(out, option)
     return out

@@ -6,7 +6,8 @@
 Policies: ``goal`` (straight at the goal), ``orca`` (ORCA, the robot taking full responsibility),
 ``stand_still`` (the zero action), ``privileged`` (MPC on everyone's true future from the replay:
 an upper bound), ``mpc:<forecaster>[:<option>][@<setting>=<value>,...]`` (MPC on the
-observation's forecast clouds, with those ``MpcParams`` settings;
+observation's forecast clouds, with those ``MpcParams`` settings; a setting may be a preset's
+name, e.g. ``mpc:social_implicit@recourse``, the MPC with recourse of docs/planners.md;
 forecaster = an env ``predictor.type``: ``social_implicit`` (optional folder of ``<scene>.pt``
 weights, e.g. an earlier stage's), ``official``, ``constant_velocity`` (optional noise [m/s],
 e.g. ``mpc:constant_velocity:0``), ``static``, ``ground_truth``; or
@@ -39,6 +40,8 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
+
+import yaml
 
 from agents.common import (
     POLICIES_DIR,
@@ -120,10 +123,22 @@ def is_builtin(spec: str) -> bool:
 
 
 def mpc_settings(spec: str) -> dict[str, Any]:
-    """The planner settings of an ``mpc:...@key=value,key=value`` spec (values read as YAML;
-    checked by :func:`agents.planners.mpc_params`); ``{}`` without ``@``."""
+    """The planner settings of an ``mpc:...@key=value,key=value`` spec (values read as YAML, a
+    list in brackets: ``second_speeds=[0.5,1.0]``; checked by :func:`agents.planners.mpc_params`);
+    ``{}`` without ``@``."""
     _, sep, tail = spec.partition("@")
-    return parse_planner_set(tail.split(","), f"policy {spec!r}") if sep else {}
+    return parse_planner_set(_split_settings(tail), f"policy {spec!r}") if sep else {}
+
+
+def _split_settings(tail: str) -> list[str]:
+    """``"a=1,b=[2,3]"`` -> ``["a=1", "b=[2,3]"]``: the commas outside brackets separate."""
+    items, depth, start = [], 0, 0
+    for i, ch in enumerate(tail):
+        depth += (ch == "[") - (ch == "]")
+        if ch == "," and depth == 0:
+            items.append(tail[start:i])
+            start = i + 1
+    return [*items, tail[start:]]
 
 
 def mpc_predictor(spec: str, scene: str | None = None) -> dict[str, Any]:
@@ -187,11 +202,15 @@ def policy_label(spec: str) -> str:
     if spec == "privileged":
         return "privileged (upper bound)"
     if spec.startswith("mpc:"):
+        from agents.planners.mpc import PRESETS
+
         p, option = mpc_predictor(spec), spec.partition("@")[0].split(":")[2:]
         extra = (f", {oracle_note(p)}" if "truth_for_observed" in p
                  else f", noise {p['noise_std']:g} m/s" if "noise_std" in p
                  else f", weights {option[0]}" if option else "")
-        extra += "".join(f", {k} {v}" for k, v in mpc_settings(spec).items())
+        for item in _split_settings(spec.partition("@")[2]) if "@" in spec else []:
+            key, _, value = item.partition("=")
+            extra += f", {item}" if item in PRESETS else f", {key} {yaml.safe_load(value)}"
         return f"MPC ({p['type']}{extra})"
     from agents.train_ppo import load_hyperparams
 

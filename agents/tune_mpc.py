@@ -8,7 +8,9 @@ best; the value with the highest mean success over ``--policies`` (fewest collis
 ties) is kept. Episode i is ``reset(seed=seed + i, options={"window": "train"})``; the seeds start
 at 10,000, disjoint from the evaluation's. Prints one line per trial and the chosen settings.
 ``--ray`` (``--num-cpus N``) runs each trial's episodes as Ray tasks, as ``evaluate.py --ray``
-does (the same figures).
+does (the same figures). ``--start KEY=VALUE ...`` starts the search (and the confirmation's
+"start") from other settings than the defaults, e.g. the planner with recourse:
+``--start "second_speeds=[0.5,1.0]" recourse=true switch_steps=2``.
 
 The chosen value is the best of many trials on the same episodes, so its gain is biased upward:
 confirm it on other episodes before relying on it: ``--confirm-episodes N`` compares the start
@@ -24,9 +26,10 @@ import dataclasses
 import functools
 from typing import Any
 
+from agents.common import parse_planner_set
 from agents.evaluate import SCENE_IDS, build
 from agents.metrics import run_episodes, summarize
-from agents.planners import MpcParams, MpcPlanner
+from agents.planners import MpcParams, MpcPlanner, mpc_params
 
 GRID: dict[str, tuple[Any, ...]] = {
     "safety_margin": (0.0, 0.05, 0.1, 0.2, 0.3),
@@ -112,7 +115,10 @@ def main(argv: list[str] | None = None) -> MpcParams:
                     help="then compare the start and the chosen settings on this many other "
                     "training episodes (paired; 0: skip)")
     ap.add_argument("--confirm-seed", type=int, default=20_000, help="first seed of those episodes")
+    ap.add_argument("--start", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="MpcParams settings the search starts from (values read as YAML)")
     args = ap.parse_args(argv)
+    start = mpc_params(parse_planner_set(args.start, "--start"), "--start")
     if args.confirm_episodes and args.confirm_seed < args.seed + args.episodes and \
             args.confirm_seed + args.confirm_episodes > args.seed:
         raise SystemExit("--confirm-seed: the confirmation episodes overlap the search's")
@@ -120,7 +126,7 @@ def main(argv: list[str] | None = None) -> MpcParams:
         from agents.ray_tasks import init_ray
 
         init_ray(None, args.num_cpus)
-    best = MpcParams()
+    best = start
     best_score = score(args.policies, args.scene, best, args.episodes, args.seed, args.ray)
     print(f"start {best} -> success {best_score[0]:.3f} collision {best_score[1]:.3f}", flush=True)
     for _ in range(args.rounds):
@@ -137,7 +143,7 @@ def main(argv: list[str] | None = None) -> MpcParams:
     print(f"chosen: {best}")
     if args.confirm_episodes:
         last = args.confirm_seed + args.confirm_episodes - 1
-        for row in confirm(args.policies, args.scene, MpcParams(), best, args.confirm_episodes,
+        for row in confirm(args.policies, args.scene, start, best, args.confirm_episodes,
                            args.confirm_seed, args.ray):
             print(f"confirm on seeds {args.confirm_seed}..{last}: {row['spec']}: start {row['start']:.3f}, "
                   f"chosen {row['chosen']:.3f} (chosen alone succeeds in {row['won']}, the start alone "

@@ -6,7 +6,9 @@ A synthetic ETH observation with every one of the K = 10 pedestrian slots filled
 walking at 0.5-1.5 m/s) and S = 20 forecast samples per step, the worst case the env produces.
 The policy (numba contact kernel) is timed against the same policy with the vectorised numpy
 contact check (the reference, measured in the same run) and against goal-seeking's ``predict``
-(the cost floor of reading an observation). Target: <= 2 ms per step.
+(the cost floor of reading an observation). Target: <= 2 ms per step. The MPC with recourse
+(the ``recourse`` preset: every first velocity times a second fan, chosen per sample) is timed in
+the same run, against the plain MPC.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import _single_core  # noqa: F401  (must come first)
 import numpy as np
 
 from agents.planners.collision import first_contact_numpy
-from agents.planners.mpc import MpcPlanner, MpcPolicy
+from agents.planners.mpc import PRESETS, MpcParams, MpcPlanner, MpcPolicy
 from crowdenv.baselines import GoalSeekingPolicy
 from crowdenv.envs.config import load_scenario
 
@@ -68,6 +70,7 @@ def main(argv: list[str] | None = None) -> dict:
     reference.planner = MpcPlanner(p.params, cfg.robot.radius, cfg.pedestrian_radius, cfg.robot.max_speed,
                                    contact=first_contact_numpy)
     goal = GoalSeekingPolicy(cfg)
+    recourse = MpcPolicy(cfg, MpcParams(**PRESETS["recourse"]))
     for o in observations:  # same choice from both contact checks
         assert np.array_equal(fast.predict(o)[0], reference.predict(o)[0])
     it = {"i": 0}
@@ -80,14 +83,19 @@ def main(argv: list[str] | None = None) -> dict:
     fast_ms = _time(lambda: step(fast), a.repeats)
     ref_ms = _time(lambda: step(reference), max(a.repeats // 5, 20))
     goal_ms = _time(lambda: step(goal), a.repeats)
+    recourse_ms = _time(lambda: step(recourse), max(a.repeats // 5, 20))
+    n_paths = len(recourse.planner.paths)
     print(f"MPC step, K = {cfg.observation.max_pedestrians}, S = {cfg.predictor.num_samples}, "
           f"T = {cfg.predictor.horizon}, {n_cand} candidates, one core:")
     print(f"  numba contact check: {fast_ms:.3f} ms per step (target 2 ms: {2.0 / fast_ms:.1f}x under)")
     print(f"  numpy contact check (reference): {ref_ms:.3f} ms per step -> numba "
           f"{ref_ms / fast_ms:.1f}x faster")
     print(f"  goal-seeking predict: {goal_ms:.4f} ms per step (MPC costs {fast_ms / goal_ms:.0f}x more)")
+    print(f"  MPC with recourse ({n_paths} two-stage paths): {recourse_ms:.3f} ms per step "
+          f"({recourse_ms / fast_ms:.1f}x the plain MPC)")
     return {"candidates": n_cand, "mpc_ms": fast_ms, "numpy_reference_ms": ref_ms, "goal_ms": goal_ms,
-            "speedup_vs_numpy": ref_ms / fast_ms}
+            "speedup_vs_numpy": ref_ms / fast_ms, "recourse_paths": n_paths, "recourse_ms": recourse_ms,
+            "recourse_vs_plain": recourse_ms / fast_ms}
 
 
 if __name__ == "__main__":

@@ -16,6 +16,14 @@ Every control step the planner scores a fan of constant robot velocities (``spee
   minus the current distance, over ``max_speed * progress_horizon`` (in [-1, 0]);
 * score = progress + ``risk_weight`` * risk; the best candidate is applied for one step.
 
+With ``recourse`` (contingency planning; needs ``second_speeds``) a first velocity is held for
+``switch_steps`` forecast steps, and then, separately for every forecast sample s taken as the
+future (sample s of every pedestrian together), the second-stage velocity that is best against
+that future: the risk, the chance of contact and the time to contact of a first velocity are
+the means over the samples of their best second-stage values. The planner counts on replanning
+once it sees which future comes true, so a wide cloud no longer blocks a first step that every
+one of its samples leaves a way out of.
+
 :class:`MpcPolicy` reads the observation's ``predictions`` (K, T, S, 2) robot-frame samples, or,
 with ``source="velocity"`` (``mpc:none``), extrapolates the observed velocities of
 ``pedestrians`` (one sample each). Holonomic robots only.
@@ -51,11 +59,14 @@ class MpcParams:
     #: the first step; empty = constant velocities over the whole horizon
     second_speeds: tuple[float, ...] = ()
     second_headings: int = 12
+    switch_steps: int = 1  #: forecast steps the first velocity is held before the second stage
+    #: choose the second stage per forecast sample (contingency planning, see the module)
+    recourse: bool = False
 
     def __post_init__(self) -> None:
         if not self.speeds or min(self.speeds) <= 0 or max(self.speeds) > 1:
             raise ValueError(f"speeds: fractions of max_speed in (0, 1] needed, got {self.speeds}")
-        for key in ("headings", "horizon_steps"):
+        for key in ("headings", "horizon_steps", "switch_steps"):
             if getattr(self, key) < 1:
                 raise ValueError(f"{key}: must be >= 1, got {getattr(self, key)}")
         for key in ("risk_tau", "chance_horizon", "progress_horizon"):
@@ -68,6 +79,11 @@ class MpcParams:
                              f"got {self.second_speeds}")
         if self.safety_margin < 0 or self.risk_weight < 0:
             raise ValueError("safety_margin and risk_weight must be >= 0")
+        if self.second_speeds and self.switch_steps >= self.horizon_steps:
+            raise ValueError(f"switch_steps: must be < horizon_steps ({self.horizon_steps}), "
+                             f"got {self.switch_steps}")
+        if self.recourse and not self.second_speeds:
+            raise ValueError("recourse: needs a second stage (second_speeds)")
 
 
 def fan(speeds: tuple[float, ...], headings: int, max_speed: float) -> np.ndarray:
@@ -88,8 +104,9 @@ def candidate_paths(
     params: MpcParams, max_speed: float, dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Candidate robot paths: (first velocities (C, 2) [m/s], positions at the knots ``j * dt``
-    (C, horizon_steps + 1, 2) [m], velocity after the first step (C, 2) [m/s]). Constant
-    velocities, or every first velocity followed by every second-stage velocity."""
+    (C, horizon_steps + 1, 2) [m], velocity after the first ``switch_steps`` steps (C, 2) [m/s]).
+    Constant velocities, or every first velocity followed by every second-stage velocity (the
+    first velocity's index is the row // the second fan's size)."""
     first = candidate_velocities(params, max_speed)
     n = params.horizon_steps + 1
     t = np.arange(n) * dt
@@ -98,8 +115,9 @@ def candidate_paths(
     second = fan(params.second_speeds, params.second_headings, max_speed)
     v1 = np.repeat(first, len(second), axis=0)
     v2 = np.tile(second, (len(first), 1))
-    after = np.maximum(t - dt, 0.0)
-    paths = v1[:, None, :] * np.minimum(t, dt)[None, :, None] + v2[:, None, :] * after[None, :, None]
+    switch = params.switch_steps * dt  # [s]
+    after = np.maximum(t - switch, 0.0)
+    paths = v1[:, None, :] * np.minimum(t, switch)[None, :, None] + v2[:, None, :] * after[None, :, None]
     return v1, paths, v2
 
 
@@ -118,6 +136,9 @@ class MpcPlanner:
         self.reach = robot_radius + pedestrian_radius + params.safety_margin  # [m]
         self.dt = dt  # [s] between forecast steps
         self.velocities, self.paths, self.second = candidate_paths(params, max_speed, dt)
+        if params.recourse:  # the candidates are the first velocities; paths hold every branch
+            self.velocities = candidate_velocities(params, max_speed)
+            self.second = fan(params.second_speeds, params.second_headings, max_speed)
         self.last_scores: dict[str, np.ndarray] = {}
         self.last_choice = 0  #: index into ``velocities`` of the last plan
         self.horizon = params.horizon_steps * dt  #: [s] the contacts are checked over
@@ -142,6 +163,12 @@ class MpcPlanner:
         if knots.shape[0] == 0:
             risk = chance = np.zeros(len(self.velocities))
             time_to_contact = np.full(len(self.velocities), horizon)
+        elif p.recourse:
+            contact = self._branches(knots, valid, self.reach)  # (C, C2, K, S)
+            weight = np.exp(-contact / p.risk_tau)  # 0 where no contact
+            risk = (1.0 - np.prod(1.0 - weight, axis=2)).min(axis=1).mean(axis=1)
+            chance = (contact <= p.chance_horizon).any(axis=2).min(axis=1).mean(axis=1)
+            time_to_contact = _recourse_time(contact, horizon)
         else:
             paths = self.paths[:, : knots.shape[1]]
             contact = self.contact(paths, knots, valid, self.dt, self.reach)  # (C, K, S)
@@ -157,7 +184,10 @@ class MpcPlanner:
         if feasible.any():
             best = int(np.argmin(np.where(feasible, score, np.inf)))
         else:  # no safe candidate: put the bare contact (no safety margin) off as long as possible
-            if knots.shape[0] and p.safety_margin > 0:
+            if knots.shape[0] and p.safety_margin > 0 and p.recourse:
+                bare_branches = self._branches(knots, valid, self.reach - p.safety_margin)
+                time_to_contact = _recourse_time(bare_branches, horizon)
+            elif knots.shape[0] and p.safety_margin > 0:
                 bare = self.contact(self.paths[:, : knots.shape[1]], knots, valid, self.dt,
                                     self.reach - p.safety_margin)
                 time_to_contact = np.minimum(bare.min(axis=1), horizon).mean(axis=1)
@@ -166,6 +196,18 @@ class MpcPlanner:
                             "feasible": feasible, "time_to_contact": time_to_contact}
         self.last_choice = best
         return self.velocities[best].copy()
+
+    def _branches(self, knots: np.ndarray, valid: np.ndarray, reach: float) -> np.ndarray:
+        """(C, C2, K, S) [s] first-contact times of every first velocity's every second-stage
+        branch (``recourse``) with every pedestrian sample, at ``reach`` [m]."""
+        contact = self.contact(self.paths[:, : knots.shape[1]], knots, valid, self.dt, reach)
+        return contact.reshape(len(self.velocities), len(self.second), *contact.shape[1:])
+
+
+def _recourse_time(contact: np.ndarray, horizon: float) -> np.ndarray:
+    """(C,) [s]: over the samples, the mean of the latest first contact with anyone (capped at
+    ``horizon``) that a second-stage branch reaches, from (C, C2, K, S) contact times."""
+    return np.minimum(contact.min(axis=2), horizon).max(axis=1).mean(axis=1)
 
 
 def _closest(goal: np.ndarray, start: np.ndarray, v: np.ndarray, duration: float) -> np.ndarray:
@@ -202,6 +244,11 @@ def observation_knots(
     return knots, np.ones(knots.shape[:2], dtype=bool)
 
 
+#: named sets of settings a spec or ``--planner-set`` may give by name (``mpc:<f>@recourse``)
+PRESETS: dict[str, dict[str, Any]] = {
+    "recourse": {"second_speeds": (0.5, 1.0), "second_headings": 12, "switch_steps": 3,
+                 "recourse": True},
+}
 SOURCES = ("samples", "velocity")  #: what an :class:`MpcPolicy` plans on
 #: settings that shape the candidate fan, which fan actions and planner costs index
 FAN_SETTINGS = ("speeds", "headings", "second_speeds", "second_headings")
@@ -216,7 +263,9 @@ def mpc_params(settings: Mapping[str, Any] | None, option: str = "planner") -> M
         if key not in kinds:
             raise ValueError(f"{option}.{key}: not an MPC setting; expected one of {sorted(kinds)}")
         kind = kinds[key]
-        if kind is tuple:
+        if kind is bool:
+            ok = isinstance(value, bool)
+        elif kind is tuple:
             ok = isinstance(value, list | tuple) and all(
                 isinstance(v, int | float) and not isinstance(v, bool) for v in value)
             value = tuple(float(v) for v in value) if ok else value
