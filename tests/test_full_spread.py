@@ -1,6 +1,6 @@
 """The full-history (bin 8) centre and spread of the online forecasts
 (``predictor.full_spread``): its objective against constant velocity, the calibration's choices
-on cases with a known answer, that the shipped files keep bin 8 as trained, and ``observed=None``
+on cases with a known answer, which shipped files carry a choice (Zara2's, stage 9), and ``observed=None``
 reading bin 8."""
 
 from __future__ import annotations
@@ -116,13 +116,34 @@ def test_ties_go_to_the_smaller_sum_of_ratios(monkeypatch: pytest.MonkeyPatch) -
     assert cal["adopted"] and cal["anchor"] == 1.0 and fc.observed_anchor[-1] == 1.0
 
 
-def test_shipped_files_keep_full_histories_as_trained() -> None:
-    """The shipped files do not carry the experiment's choice: bin 8 has no recentring, noise
-    factor 1 and no drift (docs/predictor.md, "Tried: full histories recentred and widened")."""
+def test_shipped_files_full_histories() -> None:
+    """Zara2's file carries stage 9 (predictor/weights/README.md, "Stage 9"): its 72-point
+    table, adopted, and bin 8 set to the table's best point. The other four keep bin 8 as
+    trained: no recentring, noise factor 1, no drift, and no table (docs/predictor.md, "Tried:
+    full histories recentred and widened")."""
+    import json
+
+    import torch
+
+    from predictor.train import WEIGHTS_DIR
+
     for split in ("eth", "hotel", "univ", "zara1", "zara2"):
+        meta = json.loads(torch.load(WEIGHTS_DIR / f"{split}.pt", map_location="cpu",
+                                     weights_only=True)["meta"])
         fc = load_pretrained(split)
-        assert fc.observed_anchor[-1] == 0.0 and fc.observed_noise[-1] == 1.0
-        assert not fc.observed_drift[-1].any()
+        cal = meta.get("full_spread_calibration")
+        if split != "zara2":
+            assert cal is None
+            assert fc.observed_anchor[-1] == 0.0 and fc.observed_noise[-1] == 1.0
+            assert not fc.observed_drift[-1].any()
+            continue
+        assert cal["adopted"] and len(cal["rows"]) == 72 and cal["objective"] < 1.0
+        best = min(cal["rows"], key=lambda row: (row["objective"], row["ratio_sum"]))
+        assert best["objective"] == cal["objective"]
+        assert fc.observed_anchor[-1] == best["anchor"] == 0.5
+        assert fc.observed_noise[-1] == best["noise"] == 1.0
+        np.testing.assert_array_equal(fc.observed_drift[-1], [best["base"], best["per_speed"]])
+        np.testing.assert_array_equal(fc.observed_drift[-1], [0.15, 0.1])
 
 
 def test_nothing_beats_the_reference_keeps_the_forecaster() -> None:

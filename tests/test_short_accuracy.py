@@ -123,7 +123,7 @@ def test_nothing_better_than_the_incumbent_keeps_the_forecaster(
 def test_shipped_files_carry_their_stage_8_choice() -> None:
     """Every shipped file holds its stage-8 table; where it was adopted, bins 2..7 share the
     chosen recentring and drift (predictor/weights/README.md, "Stage 8"), and bins 1 and 8
-    keep theirs (bin 8: none)."""
+    keep theirs (bin 8: none, except Zara2's stage 9)."""
     import json
 
     import torch
@@ -138,7 +138,8 @@ def test_shipped_files_carry_their_stage_8_choice() -> None:
         assert len(cal["rows"]) == 100 and cal["draws"] == 10
         adopted[split] = cal["adopted"]
         fc = load_pretrained(split)
-        assert fc.observed_anchor[-1] == 0.0 and not fc.observed_drift[-1].any()
+        if split != "zara2":  # Zara2's bin 8 is stage 9's (tests/test_full_spread.py)
+            assert fc.observed_anchor[-1] == 0.0 and not fc.observed_drift[-1].any()
         if cal["adopted"]:
             assert cal["objective"] < cal["incumbent_objective"]
             assert len(set(fc.observed_anchor[1:7])) == 1
