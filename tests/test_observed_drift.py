@@ -95,7 +95,8 @@ def test_shipped_weights_carry_their_drift(tmp_path) -> None:
         ck = torch.load(WEIGHTS_DIR / f"{split}.pt", map_location="cpu", weights_only=True)
         meta = json.loads(ck["meta"])
         drift = load_pretrained(split).observed_drift
-        assert drift is not None and drift.shape == (8, 2) and not drift[-1].any()
+        assert drift is not None and drift.shape == (8, 2)
+        assert split == "zara2" or not drift[-1].any()  # Zara2's bin 8: stage 9 (test_full_spread)
         np.testing.assert_array_equal(drift, meta["observed_drift"])
         del meta["observed_drift"]
         ck["meta"] = json.dumps(meta)
@@ -211,7 +212,8 @@ def test_joint_calibration_picks_the_anchor_the_truth_follows() -> None:
 
 def test_shipped_weights_carry_their_anchor(tmp_path) -> None:
     """``load_pretrained`` reads ``observed_anchor`` from the weights' meta (bin 8, the full
-    histories of Table 1, at 0); files without it (older weights) get none."""
+    histories of Table 1, at 0 except Zara2's, stage 9); files without it (older weights) get
+    none."""
     import json
 
     from predictor.inference import load_pretrained
@@ -221,7 +223,8 @@ def test_shipped_weights_carry_their_anchor(tmp_path) -> None:
         ck = torch.load(WEIGHTS_DIR / f"{split}.pt", map_location="cpu", weights_only=True)
         meta = json.loads(ck["meta"])
         anchor = load_pretrained(split).observed_anchor
-        assert anchor is not None and anchor.shape == (8,) and anchor[-1] == 0.0
+        assert anchor is not None and anchor.shape == (8,)
+        assert split == "zara2" or anchor[-1] == 0.0  # Zara2's bin 8: stage 9 (test_full_spread)
         np.testing.assert_array_equal(anchor, meta["observed_anchor"])
         del meta["observed_anchor"]
         ck["meta"] = json.dumps(meta)

@@ -290,11 +290,11 @@ def test_full_drift_sets_the_full_history_row_only() -> None:
     from predictor.inference import load_pretrained
     from predictor.online_report import _sampler
 
-    shipped = load_pretrained("zara2").observed_drift
-    assert np.all(shipped[-1] == 0)  # the shipped files leave full histories alone
+    shipped = load_pretrained("zara1").observed_drift
+    assert np.all(shipped[-1] == 0)  # Zara1's file leaves full histories alone (Zara2's: stage 9)
     a = argparse.Namespace(weights=None, noise_factor=1.0, cv_noise=0.3, full_drift=[0.2, 0.1],
                            full_noise=None)
-    drift = _sampler("ours", "zara2", a).__self__.observed_drift
+    drift = _sampler("ours", "zara1", a).__self__.observed_drift
     np.testing.assert_allclose(drift[:-1], shipped[:-1])
     np.testing.assert_allclose(drift[-1], [0.2, 0.1])
     with pytest.raises(SystemExit, match="--full-drift"):
