@@ -127,17 +127,28 @@ def mpc_settings(spec: str) -> dict[str, Any]:
     list in brackets: ``second_speeds=[0.5,1.0]``; checked by :func:`agents.planners.mpc_params`);
     ``{}`` without ``@``."""
     _, sep, tail = spec.partition("@")
-    return parse_planner_set(_split_settings(tail), f"policy {spec!r}") if sep else {}
+    if not sep:
+        return {}
+    try:
+        items = _split_settings(tail)
+    except ValueError as err:
+        raise ValueError(f"policy {spec!r}: {err}") from None
+    return parse_planner_set(items, f"policy {spec!r}")
 
 
 def _split_settings(tail: str) -> list[str]:
-    """``"a=1,b=[2,3]"`` -> ``["a=1", "b=[2,3]"]``: the commas outside brackets separate."""
+    """``"a=1,b=[2,3]"`` -> ``["a=1", "b=[2,3]"]``: the commas outside brackets separate;
+    unbalanced brackets are an error."""
     items, depth, start = [], 0, 0
     for i, ch in enumerate(tail):
         depth += (ch == "[") - (ch == "]")
+        if depth < 0:
+            break
         if ch == "," and depth == 0:
             items.append(tail[start:i])
             start = i + 1
+    if depth != 0:
+        raise ValueError(f"unbalanced brackets in the settings {tail!r}")
     return [*items, tail[start:]]
 
 

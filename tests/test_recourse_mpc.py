@@ -115,3 +115,6 @@ def test_the_recourse_preset_by_name():
     assert parse_planner_set(["recourse"]) == mpc_settings("mpc:static@recourse")
     with pytest.raises(ValueError, match="or a preset"):
         parse_planner_set(["recourse_please"])
+    for bad in ("mpc:none@second_speeds=[0.5,1.0", "mpc:none@second_speeds=0.5]"):
+        with pytest.raises(ValueError, match="unbalanced brackets"):
+            mpc_settings(bad)
