@@ -96,7 +96,8 @@ def test_shipped_weights_carry_their_drift(tmp_path) -> None:
         meta = json.loads(ck["meta"])
         drift = load_pretrained(split).observed_drift
         assert drift is not None and drift.shape == (8, 2)
-        assert split == "zara2" or not drift[-1].any()  # Zara2's bin 8: stage 9 (test_full_spread)
+        # bin 8 is as trained unless the file carries stage 9's table (Zara2: test_full_spread)
+        assert "full_spread_calibration" in meta or not drift[-1].any()
         np.testing.assert_array_equal(drift, meta["observed_drift"])
         del meta["observed_drift"]
         ck["meta"] = json.dumps(meta)
@@ -224,7 +225,8 @@ def test_shipped_weights_carry_their_anchor(tmp_path) -> None:
         meta = json.loads(ck["meta"])
         anchor = load_pretrained(split).observed_anchor
         assert anchor is not None and anchor.shape == (8,)
-        assert split == "zara2" or anchor[-1] == 0.0  # Zara2's bin 8: stage 9 (test_full_spread)
+        # bin 8 is as trained unless the file carries stage 9's table (Zara2: test_full_spread)
+        assert "full_spread_calibration" in meta or anchor[-1] == 0.0
         np.testing.assert_array_equal(anchor, meta["observed_anchor"])
         del meta["observed_anchor"]
         ck["meta"] = json.dumps(meta)

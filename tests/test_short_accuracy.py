@@ -138,7 +138,7 @@ def test_shipped_files_carry_their_stage_8_choice() -> None:
         assert len(cal["rows"]) == 100 and cal["draws"] == 10
         adopted[split] = cal["adopted"]
         fc = load_pretrained(split)
-        if split != "zara2":  # Zara2's bin 8 is stage 9's (tests/test_full_spread.py)
+        if "full_spread_calibration" not in meta:  # else bin 8 is stage 9's (test_full_spread)
             assert fc.observed_anchor[-1] == 0.0 and not fc.observed_drift[-1].any()
         if cal["adopted"]:
             assert cal["objective"] < cal["incumbent_objective"]
