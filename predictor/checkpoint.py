@@ -18,6 +18,12 @@ def save_checkpoint(ck: dict, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def read_meta(path: Path) -> dict[str, Any]:
+    """The ``meta`` JSON of the weights file ``path`` ({} when it has none)."""
+    ck = torch.load(path, map_location="cpu", weights_only=True)
+    return json.loads(ck.get("meta", "{}"))
+
+
 def update_meta(path: Path, updates: dict[str, Any]) -> None:
     """Set the ``updates`` keys in the ``meta`` JSON of the weights file ``path`` (the model's
     weights and the other keys unchanged; rewritten atomically)."""

@@ -1,7 +1,11 @@
-"""The centre and spread of full-history clouds in the online protocol: an experiment, not
-shipped (the shipped weights keep bin 8 as trained; docs/predictor.md, "Tried: full histories
-recentred and widened (stage 7)": it meets the pooled-AMD target on every split and costs the
-MPC on Univ 0.855 -> 0.625 success).
+"""The centre and spread of full-history clouds in the online protocol.
+
+Stage 7 (an experiment, not shipped: docs/predictor.md, "Tried: full histories recentred and
+widened"; it meets the pooled-AMD target on every split and costs the MPC on Univ 0.855 ->
+0.625 success) and stage 9 (the same calibration on top of stage 8, shipped for Zara2) use
+:func:`calibrate_full_spread`; stage 10 (ETH, Hotel, Univ, Zara1) scores its grid with
+:func:`full_history_rows` and chooses in ``agents/select_full_history.py``, because its rule
+also runs the robot.
 
 Agents seen for all 8 frames (bin 8) get, from :class:`predictor.inference.Forecaster`, the
 recentring toward the constant-velocity path ``observed_anchor[7]`` (weight in [0, 1]), the
@@ -36,6 +40,10 @@ FULL_NOISE_FACTORS = (1.0, 1.25, 1.5, 1.75)  # x the model's input noise, bin 8
 FULL_DRIFT_BASES = (0.0, 0.1, 0.15)  # [m/s]
 FULL_DRIFT_PER_SPEED = (0.0, 0.1)  # [1] (x the agent's last observed speed)
 FULL_BIN = "8"  # the online protocol's key of agents seen for all 8 frames
+FULL_SPREAD_KEY = "full_spread_calibration"  #: meta key of this calibration's table (stage 9)
+FULL_HISTORY_SELECTION_KEY = "full_history_selection"  #: meta key of stage 10's table
+#: meta keys whose presence says that bin 8 is not as trained
+BIN8_CHOICE_KEYS = frozenset({FULL_SPREAD_KEY, FULL_HISTORY_SELECTION_KEY})
 
 
 def _summary(result: dict) -> dict[str, dict[str, float]]:
@@ -121,7 +129,7 @@ def calibrate_full_spread_file(path: Path, split: str) -> dict:
 
     fc = load_pretrained(split, path=path)
     cal = calibrate_full_spread(fc, load_points(split, "val"))
-    updates: dict = {"full_spread_calibration": {
+    updates: dict = {FULL_SPREAD_KEY: {
         k: cal[k] for k in ("adopted", "objective", "reference", "rows")}}
     if cal["adopted"]:
         updates.update({
@@ -134,3 +142,74 @@ def calibrate_full_spread_file(path: Path, split: str) -> dict:
           f"{cal['drift'][0]:g} m/s + {cal['drift'][1]:g} x speed (largest ratio to CV "
           f"{cal['objective']:.3f}) -> {path}")
     return cal
+
+
+def full_history_rows(
+    forecaster: Forecaster, points: OnlinePoints, settings: list[tuple[float, float, float]], *,
+    target_scenes: int = 300, seed: int = 0,
+) -> tuple[dict, list[dict]]:
+    """Bin-8 and pooled online metrics of ``forecaster`` for each bin-8 setting (recentring
+    weight ``observed_anchor[7]``, drift base [m/s] and drift per unit of speed [1],
+    ``observed_drift[7]``) of ``settings``, on about ``target_scenes`` evenly spaced scenes of
+    ``points`` (the same scenes and random draws as :func:`calibrate_full_spread`); the
+    input-noise factors and bins 1..7 stay as they are. Returns the reference's summary
+    (constant velocity) and one row per setting: ``anchor``, ``base``, ``per_speed``, the
+    bin-8 ratios to the reference (``ratio_ade``, ``ratio_fde``, ``ratio_amd``) and the
+    summaries ``bin8`` and ``all``. The forecaster is left as it came."""
+    from predictor.constant_velocity import ConstantVelocityPredictor
+    from predictor.online import evaluate_online
+
+    pts = points.every_nth_scene(max(1, points.num_scenes // target_scenes))
+    ref = evaluate_online(pts, ConstantVelocityPredictor().predict, seed=seed)
+    fc = forecaster
+    t_obs = len(fc.observed_noise)
+    entry = (fc.observed_anchor, fc.observed_drift)
+    drift = (np.zeros((t_obs, 2)) if fc.observed_drift is None
+             else np.array(fc.observed_drift, dtype=np.float64))
+    anchor = (np.zeros(t_obs) if fc.observed_anchor is None
+              else np.array(fc.observed_anchor, dtype=np.float64))
+    rows = []
+    try:
+        for w, base, k in settings:
+            anchor[-1], drift[-1] = w, (base, k)
+            fc.observed_anchor, fc.observed_drift = anchor.copy(), drift.copy()
+            r = evaluate_online(pts, fc.predict, seed=seed)
+            _, ratios = ratio_objective(r, ref)
+            rows.append({"anchor": float(w), "base": float(base), "per_speed": float(k),
+                         **{f"ratio_{m}": float(v) for m, v in ratios.items()}, **_summary(r)})
+            print(f"full histories: recentring {w:g}, drift {base:g} m/s + {k:g} x speed: bin-8 "
+                  f"ratios to CV ADE {ratios['ade']:.3f}, FDE {ratios['fde']:.3f}, AMD "
+                  f"{ratios['amd']:.3f}", flush=True)
+    finally:
+        fc.observed_anchor, fc.observed_drift = entry
+    return _summary(ref), rows
+
+
+def full_history_setting(path: Path) -> tuple[float, float, float]:
+    """Bin 8's (recentring weight, drift base [m/s], drift per unit of speed) of the weights
+    file ``path`` (0 where its meta has no recentring or no drift)."""
+    from predictor.checkpoint import read_meta
+
+    meta = read_meta(path)
+    anchor, drift = meta.get("observed_anchor"), meta.get("observed_drift")
+    base, k = (float(drift[-1][0]), float(drift[-1][1])) if drift else (0.0, 0.0)
+    return (float(anchor[-1]) if anchor else 0.0), base, k
+
+
+def write_full_history_setting(path: Path, setting: tuple[float, float, float],
+                               extra: dict | None = None) -> None:
+    """Set bin 8's recentring weight and drift (``setting`` as :func:`full_history_setting`)
+    in the meta of the weights file ``path``, which must carry both per-bin lists (stage 4 and
+    later); bins 1..7 and the model are unchanged, the file is rewritten atomically, with the
+    ``extra`` meta keys."""
+    from predictor.checkpoint import read_meta, update_meta
+
+    meta = read_meta(path)
+    if not meta.get("observed_anchor") or not meta.get("observed_drift"):
+        raise ValueError(f"{path}: no observed_anchor / observed_drift in its meta (stage 4 "
+                         "or later weights are needed)")
+    anchor = [float(x) for x in meta["observed_anchor"]]
+    drift = [[float(a), float(b)] for a, b in meta["observed_drift"]]
+    w, base, k = setting
+    anchor[-1], drift[-1] = float(w), [float(base), float(k)]
+    update_meta(path, {"observed_anchor": anchor, "observed_drift": drift, **(extra or {})})

@@ -30,7 +30,7 @@ class Forecaster:
     by :mod:`predictor.history`; ``observed=None`` reads bin 8 for everyone); default all 1 (the
     model as trained, and the only behaviour of the official checkpoints). Calibrated on online
     validation: bins 1..7 by :func:`predictor.train.calibrate_observed_noise` (bin 8, full
-    histories, stays 1 in the shipped files; :mod:`predictor.full_spread` is an experiment).
+    histories, stays 1 in the shipped files).
 
     ``observed_drift`` (8, 2): each sample of an agent observed for ``n`` frames gets its own
     velocity offset drawn from N(0, std^2 I), std = ``observed_drift[n - 1, 0]`` [m/s] +
@@ -40,15 +40,15 @@ class Forecaster:
     Default ``None``: no drift term and no draw, so the random streams stay those of the model
     alone (zeros draw and add nothing). Full histories (``observed=None``) read bin 8.
     Calibrated on online validation (bins 1..7: :func:`predictor.train.calibrate_observed_drift`;
-    bin 8 is left at zero in the shipped files).
+    bin 8: stage 9 on Zara2, :mod:`predictor.full_spread`, and stage 10 on the other splits,
+    ``agents/select_full_history.py``).
 
     ``observed_anchor`` (8,) weights in [0, 1]: the sample cloud of an agent observed for ``n``
     frames is shifted by ``observed_anchor[n - 1]`` x (constant-velocity path - the cloud's
     sample mean) [m] (1: the cloud is recentred on the path of the last observed velocity; its
     shape is kept), before the drift is added. Deterministic (no draw); default ``None``, no
     shift. Calibrated with the drift (bins 1..7:
-    :func:`predictor.train.calibrate_observed_drift`; bin 8 is left at zero in the shipped
-    files; :mod:`predictor.full_spread` is an experiment).
+    :func:`predictor.train.calibrate_observed_drift`; bin 8 as the drift's).
 
     ``speed_ref`` [m/s]: an agent whose last observed speed v exceeds it is forecast at the
     speed the model knows: its observed displacements are divided by c = v / ``speed_ref``, the

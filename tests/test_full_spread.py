@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from predictor.full_spread import calibrate_full_spread, ratio_objective
+from predictor.full_spread import FULL_SPREAD_KEY, calibrate_full_spread, ratio_objective
 from predictor.inference import Forecaster, load_pretrained
 from predictor.model import DT, SocialImplicit
 from predictor.online import OnlinePoints, evaluate_online
@@ -118,9 +118,9 @@ def test_ties_go_to_the_smaller_sum_of_ratios(monkeypatch: pytest.MonkeyPatch) -
 
 def test_shipped_files_full_histories() -> None:
     """Zara2's file carries stage 9 (predictor/weights/README.md, "Stage 9"): its 72-point
-    table, adopted, and bin 8 set to the table's best point. The other four keep bin 8 as
-    trained: no recentring, noise factor 1, no drift, and no table (docs/predictor.md, "Tried:
-    full histories recentred and widened")."""
+    table, adopted, and bin 8 set to the table's best point. The other four carry no stage-9
+    table and keep bin 8's noise factor as trained (their recentring and drift are stage 10's:
+    test_select_full_history)."""
     import json
 
     import torch
@@ -131,11 +131,9 @@ def test_shipped_files_full_histories() -> None:
         meta = json.loads(torch.load(WEIGHTS_DIR / f"{split}.pt", map_location="cpu",
                                      weights_only=True)["meta"])
         fc = load_pretrained(split)
-        cal = meta.get("full_spread_calibration")
+        cal = meta.get(FULL_SPREAD_KEY)
         if split != "zara2":
-            assert cal is None
-            assert fc.observed_anchor[-1] == 0.0 and fc.observed_noise[-1] == 1.0
-            assert not fc.observed_drift[-1].any()
+            assert cal is None and fc.observed_noise[-1] == 1.0
             continue
         assert cal["adopted"] and len(cal["rows"]) == 72 and cal["objective"] < 1.0
         best = min(cal["rows"], key=lambda row: (row["objective"], row["ratio_sum"]))

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+from predictor.full_spread import BIN8_CHOICE_KEYS
 from predictor.inference import Forecaster, load_pretrained
 from predictor.model import DT, SocialImplicit, noise_sigmas_for
 
@@ -96,8 +97,9 @@ def test_shipped_weights_carry_their_drift(tmp_path) -> None:
         meta = json.loads(ck["meta"])
         drift = load_pretrained(split).observed_drift
         assert drift is not None and drift.shape == (8, 2)
-        # bin 8 is as trained unless the file carries stage 9's table (Zara2: test_full_spread)
-        assert "full_spread_calibration" in meta or not drift[-1].any()
+        # bin 8 is as trained unless the file carries the table of stage 9 (test_full_spread)
+        # or stage 10 (test_select_full_history)
+        assert BIN8_CHOICE_KEYS & meta.keys() or not drift[-1].any()
         np.testing.assert_array_equal(drift, meta["observed_drift"])
         del meta["observed_drift"]
         ck["meta"] = json.dumps(meta)
@@ -225,8 +227,8 @@ def test_shipped_weights_carry_their_anchor(tmp_path) -> None:
         meta = json.loads(ck["meta"])
         anchor = load_pretrained(split).observed_anchor
         assert anchor is not None and anchor.shape == (8,)
-        # bin 8 is as trained unless the file carries stage 9's table (Zara2: test_full_spread)
-        assert "full_spread_calibration" in meta or anchor[-1] == 0.0
+        # bin 8 is as trained unless the file carries the table of stage 9 or stage 10
+        assert BIN8_CHOICE_KEYS & meta.keys() or anchor[-1] == 0.0
         np.testing.assert_array_equal(anchor, meta["observed_anchor"])
         del meta["observed_anchor"]
         ck["meta"] = json.dumps(meta)

@@ -291,7 +291,7 @@ def test_full_drift_sets_the_full_history_row_only() -> None:
     from predictor.online_report import _sampler
 
     shipped = load_pretrained("zara1").observed_drift
-    assert np.all(shipped[-1] == 0)  # Zara1's file leaves full histories alone (Zara2's: stage 9)
+    np.testing.assert_allclose(shipped[-1], [0.0, 0.05])  # Zara1's stage 10: 0.05 x speed
     a = argparse.Namespace(weights=None, noise_factor=1.0, cv_noise=0.3, full_drift=[0.2, 0.1],
                            full_noise=None)
     drift = _sampler("ours", "zara1", a).__self__.observed_drift

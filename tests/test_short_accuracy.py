@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from predictor.full_spread import BIN8_CHOICE_KEYS
 from predictor.inference import Forecaster, load_pretrained
 from predictor.model import DT
 from predictor.online import OnlinePoints
@@ -138,7 +139,7 @@ def test_shipped_files_carry_their_stage_8_choice() -> None:
         assert len(cal["rows"]) == 100 and cal["draws"] == 10
         adopted[split] = cal["adopted"]
         fc = load_pretrained(split)
-        if "full_spread_calibration" not in meta:  # else bin 8 is stage 9's (test_full_spread)
+        if not BIN8_CHOICE_KEYS & meta.keys():  # else bin 8 is stage 9's or stage 10's
             assert fc.observed_anchor[-1] == 0.0 and not fc.observed_drift[-1].any()
         if cal["adopted"]:
             assert cal["objective"] < cal["incumbent_objective"]
