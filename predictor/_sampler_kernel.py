@@ -51,3 +51,24 @@ def scatter_positions(o: np.ndarray, origin: np.ndarray, rows: np.ndarray, out: 
             for k in range(s):
                 out[r, t, k, 0] = o[n, k, 2 * t] + ox
                 out[r, t, k, 1] = o[n, k, 2 * t + 1] + oy
+
+
+@njit(cache=True, boundscheck=False)  # no fastmath: the numpy path's float32 operations, in order
+def recentre(out: np.ndarray, idx: np.ndarray, w: np.ndarray, last: np.ndarray, vel: np.ndarray,
+             lead: np.ndarray) -> None:
+    """In place, for each agent ``idx[m]`` of the samples ``out`` (N, T, S, 2) [m]: add ``w[m]``
+    x (its constant-velocity path ``last[m] + vel[m] x lead`` - the samples' mean) to every
+    sample. The mean sums the samples in order, as numpy's ``mean(axis=2)`` does, so the result
+    equals :meth:`predictor.inference.Forecaster.predict`'s numpy path bit for bit."""
+    n_t, n_s = out.shape[1], out.shape[2]
+    count = np.float32(n_s)
+    for m in range(idx.shape[0]):
+        i = idx[m]
+        for t in range(n_t):
+            for k in range(2):
+                acc = out[i, t, 0, k]
+                for s in range(1, n_s):
+                    acc += out[i, t, s, k]
+                step = w[m] * ((last[m, k] + vel[m, k] * lead[t]) - acc / count)
+                for s in range(n_s):
+                    out[i, t, s, k] += step

@@ -12,7 +12,7 @@ import torch
 from crowdenv.data import official_checkpoint_path
 from predictor.constant_velocity import lead_times
 from predictor.model import DT, SocialImplicit, ZoneMode, noise_sigmas_for
-from predictor.sampler import SceneSampler
+from predictor.sampler import SceneSampler, numba_kernels
 
 
 class Forecaster:
@@ -144,10 +144,8 @@ class Forecaster:
             w = anchor[bins].astype(np.float32)  # (N,)
             shifted = np.flatnonzero(w > 0)
             if len(shifted):
-                cv = (h[shifted, -1, None, :].astype(np.float32)
-                      + (rel[shifted, -1] / np.float32(DT))[:, None, :] * lead[None, :, None])
-                gap = cv - out[shifted].mean(axis=2)  # (M, 12, 2) [m]
-                out[shifted] += w[shifted, None, None, None] * gap[:, :, None, :]
+                _recentre(out, shifted, w[shifted], h[shifted, -1].astype(np.float32),
+                          rel[shifted, -1] / np.float32(DT), lead)
         if drift is not None and scales is not None:
             base, per_speed = scales[bins].T
             std = (base + per_speed * speed).astype(np.float32)  # (N,) [m/s]
@@ -184,6 +182,21 @@ class Forecaster:
         return fast, (speed[fast] / np.float32(self.speed_ref)).astype(np.float32)
 
     __call__ = predict
+
+
+def _recentre(out: np.ndarray, idx: np.ndarray, w: np.ndarray, last: np.ndarray,
+              vel: np.ndarray, lead: np.ndarray) -> None:
+    """In place: agents ``idx`` (M,) of the samples ``out`` (N, T, S, 2) [m] move by ``w`` (M,)
+    x (constant-velocity path - sample mean); the path is ``last`` (M, 2) [m] + ``vel`` (M, 2)
+    [m/s] x ``lead`` (T,) [s]. The numba kernel when available (``SceneSampler``'s switch),
+    else numpy; both give the same float32 values."""
+    kernels = numba_kernels()
+    if kernels is not None:
+        kernels.recentre(out, idx.astype(np.int64), w, last, vel, lead)
+        return
+    cv = last[:, None, :] + vel[:, None, :] * lead[None, :, None]
+    gap = cv - out[idx].mean(axis=2)  # (M, T, 2) [m]
+    out[idx] += w[:, None, None, None] * gap[:, :, None, :]
 
 
 def as_generator(rng: object) -> np.random.Generator | torch.Generator:

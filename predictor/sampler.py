@@ -78,7 +78,7 @@ class SceneSampler:
         eps = np.asarray(eps, dtype=np.float32)
         origin = np.asarray(origin, dtype=np.float32)
         zone = self.zone_of(rel)
-        kernels = _kernels()
+        kernels = numba_kernels()
         layer2_inputs = kernels.layer2_inputs if kernels else self._layer2_inputs
         scatter = kernels.scatter_positions if kernels else _scatter_positions
         for z in np.unique(zone):
@@ -151,7 +151,7 @@ def _scatter_positions(o: np.ndarray, origin: np.ndarray, rows: np.ndarray, out:
 USE_NUMBA = True  # False selects the numpy path (tests compare the two)
 
 
-def _kernels():  # the numba kernels module, or None (disabled or numba missing)
+def numba_kernels():  # the numba kernels module, or None (disabled or numba missing)
     if not USE_NUMBA:
         return None
     try:

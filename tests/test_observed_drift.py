@@ -234,3 +234,21 @@ def test_shipped_weights_carry_their_anchor(tmp_path) -> None:
         ck["meta"] = json.dumps(meta)
         torch.save(ck, tmp_path / f"{split}.pt")
         assert load_pretrained(split, path=tmp_path / f"{split}.pt").observed_anchor is None
+
+
+def test_recentring_kernel_equals_the_numpy_path(monkeypatch) -> None:
+    """The numba recentring (``_sampler_kernel.recentre``) gives the numpy path's samples bit
+    for bit, for a mix of recentred and untouched agents, with 20 and 1000 samples."""
+    import predictor.sampler as sampler
+
+    fc = load_pretrained("zara2")  # stage 9: every bin recentred, bin 1 by 1.0
+    fc.observed_anchor = np.array([1.0, 0.0, 0.5, 0.25, 0.5, 0.75, 0.0, 0.5])
+    rng = np.random.default_rng(4)
+    hist = np.cumsum(rng.normal(scale=0.3, size=(17, 8, 2)), axis=1)
+    observed = rng.integers(1, 9, size=17)
+    for samples in (20, 1000):
+        monkeypatch.setattr(sampler, "USE_NUMBA", True)
+        fast = fc.predict(hist, samples, 3, observed=observed)
+        monkeypatch.setattr(sampler, "USE_NUMBA", False)
+        slow = fc.predict(hist, samples, 3, observed=observed)
+        np.testing.assert_array_equal(fast, slow)
