@@ -46,6 +46,17 @@ FULL_HISTORY_SELECTION_KEY = "full_history_selection"  #: meta key of stage 10's
 BIN8_CHOICE_KEYS = frozenset({FULL_SPREAD_KEY, FULL_HISTORY_SELECTION_KEY})
 
 
+def _anchor_and_drift(fc: Forecaster) -> tuple[np.ndarray, np.ndarray]:
+    """Copies of the forecaster's per-bin recentring weights (t_obs,) and drift scales
+    (t_obs, 2) [m/s, 1], zeros where it has none."""
+    t_obs = len(fc.observed_noise)
+    anchor = (np.zeros(t_obs) if fc.observed_anchor is None
+              else np.array(fc.observed_anchor, dtype=np.float64))
+    drift = (np.zeros((t_obs, 2)) if fc.observed_drift is None
+             else np.array(fc.observed_drift, dtype=np.float64))
+    return anchor, drift
+
+
 def _summary(result: dict) -> dict[str, dict[str, float]]:
     """Bin 8's and the pooled ADE/FDE/AMD/AMV of an online evaluation ``result``."""
     return {key: {m: result[part][m] for m in ("ade", "fde", "amd", "amv")}
@@ -84,11 +95,7 @@ def calibrate_full_spread(
     ref = evaluate_online(pts, cv.predict, seed=seed)
     fc = forecaster
     noise = np.array(fc.observed_noise, dtype=np.float64)
-    t_obs = len(noise)
-    drift = (np.zeros((t_obs, 2)) if fc.observed_drift is None
-             else np.array(fc.observed_drift, dtype=np.float64))
-    anchor = (np.zeros(t_obs) if fc.observed_anchor is None
-              else np.array(fc.observed_anchor, dtype=np.float64))
+    anchor, drift = _anchor_and_drift(fc)
     entry = (fc.observed_anchor, fc.observed_noise, fc.observed_drift)  # restored if not adopted
     entry_bin8 = (float(anchor[-1]), float(noise[-1]), [float(x) for x in drift[-1]])
     rows = []
@@ -162,12 +169,8 @@ def full_history_rows(
     pts = points.every_nth_scene(max(1, points.num_scenes // target_scenes))
     ref = evaluate_online(pts, ConstantVelocityPredictor().predict, seed=seed)
     fc = forecaster
-    t_obs = len(fc.observed_noise)
     entry = (fc.observed_anchor, fc.observed_drift)
-    drift = (np.zeros((t_obs, 2)) if fc.observed_drift is None
-             else np.array(fc.observed_drift, dtype=np.float64))
-    anchor = (np.zeros(t_obs) if fc.observed_anchor is None
-              else np.array(fc.observed_anchor, dtype=np.float64))
+    anchor, drift = _anchor_and_drift(fc)
     rows = []
     try:
         for w, base, k in settings:

@@ -192,7 +192,7 @@ def _recentre(out: np.ndarray, idx: np.ndarray, w: np.ndarray, last: np.ndarray,
     else numpy; both give the same float32 values."""
     kernels = numba_kernels()
     if kernels is not None:
-        kernels.recentre(out, idx.astype(np.int64), w, last, vel, lead)
+        kernels.recentre(out, np.asarray(idx, dtype=np.int64), w, last, vel, lead)
         return
     cv = last[:, None, :] + vel[:, None, :] * lead[None, :, None]
     gap = cv - out[idx].mean(axis=2)  # (M, T, 2) [m]
