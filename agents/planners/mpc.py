@@ -184,13 +184,15 @@ class MpcPlanner:
         if feasible.any():
             best = int(np.argmin(np.where(feasible, score, np.inf)))
         else:  # no safe candidate: put the bare contact (no safety margin) off as long as possible
-            if knots.shape[0] and p.safety_margin > 0 and p.recourse:
-                bare_branches = self._branches(knots, valid, self.reach - p.safety_margin)
-                time_to_contact = _recourse_time(bare_branches, horizon)
-            elif knots.shape[0] and p.safety_margin > 0:
-                bare = self.contact(self.paths[:, : knots.shape[1]], knots, valid, self.dt,
-                                    self.reach - p.safety_margin)
-                time_to_contact = np.minimum(bare.min(axis=1), horizon).mean(axis=1)
+            if knots.shape[0] and p.safety_margin > 0:
+                bare_reach = self.reach - p.safety_margin
+                if p.recourse:
+                    time_to_contact = _recourse_time(self._branches(knots, valid, bare_reach),
+                                                     horizon)
+                else:
+                    bare = self.contact(self.paths[:, : knots.shape[1]], knots, valid, self.dt,
+                                        bare_reach)
+                    time_to_contact = np.minimum(bare.min(axis=1), horizon).mean(axis=1)
             best = int(np.lexsort((score, -np.round(time_to_contact, 6)))[0])
         self.last_scores = {"progress": progress, "risk": risk, "chance": chance, "score": score,
                             "feasible": feasible, "time_to_contact": time_to_contact}
