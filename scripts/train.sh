@@ -2,6 +2,10 @@
 # Set up (if needed) and run the main job: PPO on CrowdNav-ETH-v0 with the default budget.
 # Extra arguments go to agents/train_ppo.py.
 set -euo pipefail
+# a relative data or cache folder means the one named where the command was given
+for var in CROWDNAV_DATA_DIR CROWDNAV_CACHE_DIR; do
+  if [ -n "${!var:-}" ] && [ "${!var#/}" = "${!var}" ]; then export "$var=$PWD/${!var}"; fi
+done
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh none  # the package alone: the tests' extras are not needed here
 . .venv/bin/activate

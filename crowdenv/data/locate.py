@@ -3,7 +3,9 @@
 Lookup order for a file given by its relative path (e.g. ``eth_ucy/raw/biwi_eth.txt``):
 
 1. ``$CROWDNAV_DATA_DIR/<relpath>`` when the variable is set (no download is attempted then;
-   a missing file is an error naming the path);
+   a missing file is an error naming the path). A relative folder is resolved once, at import,
+   against the working directory it was given in, and written back to the environment, so every
+   subprocess the project starts (in any working directory) finds the same folder;
 2. the user cache directory (``platformdirs.user_cache_dir("crowdenv")``, overridable with
    ``$CROWDNAV_CACHE_DIR``), if the file there matches its SHA-256;
 3. a download from the authors' public repository (``$CROWDNAV_DATA_URL`` overrides the base
@@ -25,6 +27,18 @@ DATA_URL_ENV = "CROWDNAV_DATA_URL"
 UPSTREAM_BASE_URL = "https://raw.githubusercontent.com/abduallahmohamed/Social-Implicit/main/"
 
 _REGISTRY_FILE = Path(__file__).with_name("registry.txt")
+
+
+def _absolute_folder_variables() -> None:
+    """Make ``$CROWDNAV_DATA_DIR`` and ``$CROWDNAV_CACHE_DIR`` absolute in this process's
+    environment (and so in every subprocess it starts)."""
+    for name in (DATA_DIR_ENV, CACHE_DIR_ENV):
+        value = os.environ.get(name)
+        if value and not os.path.isabs(value):
+            os.environ[name] = os.path.abspath(value)
+
+
+_absolute_folder_variables()
 
 
 class DataNotFoundError(FileNotFoundError):
