@@ -11,4 +11,5 @@ bash scripts/setup.sh
 . .venv/bin/activate
 ruff check .
 lint-imports --no-cache
+mkdocs build --strict --quiet --site-dir "$(mktemp -d)"  # the reference site: a broken reference fails
 python -m pytest "$@"

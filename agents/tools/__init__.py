@@ -1,0 +1,1 @@
+"""Maintainer tooling: shipping policies, tuning, sweeps and the generated results pages."""
