@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from crowdenv.data.trajectories import ANNOTATION_DT
-
-DT = ANNOTATION_DT  # [s] between observed and predicted positions
+from predictor.history import DT
 
 
 def lead_times(horizon: int) -> np.ndarray:

@@ -8,13 +8,17 @@ way (``crowdenv.sim.replay.PedestrianReplay.history(..., pad="extrapolate")`` ca
 :func:`extrapolate_back`), and so do the online evaluation and the training augmentation
 (:func:`truncate_histories`), so all three see the same inputs.
 
-numpy only (the simulator imports this module; no torch).
+numpy only (the simulator imports this module; no torch). The one step ``DT`` of the
+predictor package is defined here.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from crowdenv.data.trajectories import ANNOTATION_DT
+
+DT = ANNOTATION_DT  #: [s] between two frames the forecaster takes or predicts (the annotation step)
 OBS_LEN = 8  #: observed frames the forecaster takes (0.4 s apart)
 PRED_LEN = 12  #: predicted frames
 

@@ -11,7 +11,8 @@ import torch
 
 from crowdenv.data import official_checkpoint_path
 from predictor.constant_velocity import lead_times
-from predictor.model import DT, SocialImplicit, ZoneMode, noise_sigmas_for
+from predictor.history import DT
+from predictor.model import SocialImplicit, ZoneMode, noise_sigmas_for
 from predictor.sampler import SceneSampler, numba_kernels
 
 
@@ -25,50 +26,44 @@ class Forecaster:
     Sampling runs in numpy (:class:`predictor.sampler.SceneSampler`) on a snapshot of the
     weights taken here: call :meth:`refresh` after changing the model's parameters.
 
-    ``observed_noise`` (8,) multiplies the input noise of an agent observed for ``n`` frames by
-    ``observed_noise[n - 1]``, the counts given to ``predict`` (``observed=``; histories padded
-    by :mod:`predictor.history`; ``observed=None`` reads bin 8 for everyone); default all 1 (the
-    model as trained, and the only behaviour of the official checkpoints). Calibrated on online
-    validation: bins 1..7 by :func:`predictor.train.calibrate_observed_noise` (bin 8, full
-    histories, stays 1 in the shipped files).
+    The corrections below are per *observed-frame bin* (an agent seen ``n`` frames reads entry
+    ``n - 1``; the counts come as ``predict(..., observed=)``, histories padded by
+    :mod:`predictor.history`; ``observed=None`` reads bin 8, full histories, for everyone). The
+    shipped weights store them in their meta (chosen on each split's online validation points
+    by :mod:`predictor.training.calibrate`); the official checkpoints have none.
 
-    ``observed_drift`` (8, 2): each sample of an agent observed for ``n`` frames gets its own
-    velocity offset drawn from N(0, std^2 I), std = ``observed_drift[n - 1, 0]`` [m/s] +
-    ``observed_drift[n - 1, 1]`` x the agent's last observed speed [m/s], added to the model's
-    positions as offset x lead time (the form of constant velocity's noise). The model's own
-    noise is one 2-vector per sample shared by the whole scene; this term is per agent.
-    Default ``None``: no drift term and no draw, so the random streams stay those of the model
-    alone (zeros draw and add nothing). Full histories (``observed=None``) read bin 8.
-    Calibrated on online validation (bins 1..7: :func:`predictor.train.calibrate_observed_drift`;
-    bin 8: stage 9 on Zara2, :mod:`predictor.full_spread`, and stage 10 on the other splits,
-    ``agents/select_full_history.py``).
+    ``observed_noise`` (8,) multiplies the model's input noise of the agents of each bin;
+    default all 1 (the model as trained).
 
-    ``observed_anchor`` (8,) weights in [0, 1]: the sample cloud of an agent observed for ``n``
-    frames is shifted by ``observed_anchor[n - 1]`` x (constant-velocity path - the cloud's
-    sample mean) [m] (1: the cloud is recentred on the path of the last observed velocity; its
-    shape is kept), before the drift is added. Deterministic (no draw); default ``None``, no
-    shift. Calibrated with the drift (bins 1..7:
-    :func:`predictor.train.calibrate_observed_drift`; bin 8 as the drift's).
+    ``velocity_noise`` (8, 2): each sample of an agent gets its own velocity offset drawn from
+    N(0, std^2 I), std = ``velocity_noise[n - 1, 0]`` [m/s] + ``velocity_noise[n - 1, 1]`` x the
+    agent's last observed speed [m/s], added to the model's positions as offset x lead time
+    (the form of constant velocity's noise). The model's own noise is one 2-vector per sample
+    shared by the whole scene; this term is per agent. Default ``None``: no term and no draw,
+    so the random streams stay those of the model alone.
+
+    ``recentre_weight`` (8,) weights in [0, 1]: the sample cloud of an agent is shifted by
+    ``recentre_weight[n - 1]`` x (constant-velocity path - the cloud's sample mean) [m] (1: the
+    cloud is recentred on the path of the last observed velocity; its shape is kept), before
+    the velocity noise is added. Deterministic (no draw); default ``None``, no shift.
 
     ``speed_ref`` [m/s]: an agent whose last observed speed v exceeds it is forecast at the
     speed the model knows: its observed displacements are divided by c = v / ``speed_ref``, the
-    whole forecast above (model, recentring, drift) is made for that slower history, and the
-    sample displacements from its current position are multiplied by c. Agents at or below it
-    are untouched. Default ``None``: no rescaling. Set to a high quantile of the online val
-    points' speeds (:mod:`predictor.speed_range`).
+    whole forecast above (model, recentring, velocity noise) is made for that slower history,
+    and the sample displacements from its current position are multiplied by c. Agents at or
+    below it are untouched. Default ``None``: no rescaling.
 
     ``crowd_speed_ref`` [m/s]: an agent observed for one frame has no speed of its own; it is
     assumed to walk like its crowd. When the median last observed speed v_c of the agents seen
     for at least two frames in the same call exceeds ``crowd_speed_ref``, the one-frame
     agents' sample displacements from their current positions (after everything above) are
     multiplied by c = v_c / ``crowd_speed_ref``. No draw; default ``None``: nothing changes.
-    Set to the median of the online val points' speeds (:mod:`predictor.speed_range`).
     """
 
     def __init__(
         self, model: SocialImplicit, *, name: str = "social-implicit",
-        observed_noise: object = None, observed_drift: object = None,
-        observed_anchor: object = None, speed_ref: float | None = None,
+        observed_noise: object = None, velocity_noise: object = None,
+        recentre_weight: object = None, speed_ref: float | None = None,
         crowd_speed_ref: float | None = None,
     ) -> None:
         self.model = model.float().eval()
@@ -78,10 +73,10 @@ class Forecaster:
         if on.shape != (model.t_obs,) or not np.all(np.isfinite(on)) or np.any(on < 0):
             raise ValueError(f"observed_noise must be {model.t_obs} factors >= 0, got {on}")
         self.observed_noise = on
-        self.observed_drift = (None if observed_drift is None
-                               else observed_drift_array(observed_drift, model.t_obs))
-        self.observed_anchor = (None if observed_anchor is None
-                                else observed_anchor_array(observed_anchor, model.t_obs))
+        self.velocity_noise = (None if velocity_noise is None
+                               else velocity_noise_array(velocity_noise, model.t_obs))
+        self.recentre_weight = (None if recentre_weight is None
+                                else recentre_weight_array(recentre_weight, model.t_obs))
         for key, ref in (("speed_ref", speed_ref), ("crowd_speed_ref", crowd_speed_ref)):
             if ref is not None and not (np.isfinite(ref) and ref > 0):
                 raise ValueError(f"{key} must be a speed > 0 [m/s] or None, got {ref}")
@@ -118,8 +113,8 @@ class Forecaster:
         s = int(num_samples)
         rng = as_generator(rng)
         eps = standard_normal_noise(rng, s)
-        scales = self.observed_drift  # (8, 2) or None (no drift term, no draw)
-        drift = None if scales is None else standard_normal_noise(rng, s, h.shape[0])
+        scales = self.velocity_noise  # (8, 2) or None (no velocity-noise term, no draw)
+        offsets = None if scales is None else standard_normal_noise(rng, s, h.shape[0])
         if h.shape[0] == 0:
             return np.zeros((0, self.model.t_pred, s, 2), dtype=np.float32)
         rel = np.zeros(h.shape, dtype=np.float32)
@@ -139,19 +134,19 @@ class Forecaster:
             speed[fast] = np.sqrt((rel[fast, -1] ** 2).sum(-1)) / np.float32(DT)
         out = self._sampler.sample(rel, eps, h[:, -1], factor)
         lead = lead_times(self.model.t_pred).astype(np.float32)  # [s]
-        anchor = self.observed_anchor  # (8,) or None (no shift)
-        if anchor is not None:
-            w = anchor[bins].astype(np.float32)  # (N,)
+        weights = self.recentre_weight  # (8,) or None (no shift)
+        if weights is not None:
+            w = weights[bins].astype(np.float32)  # (N,)
             shifted = np.flatnonzero(w > 0)
             if len(shifted):
                 _recentre(out, shifted, w[shifted], h[shifted, -1].astype(np.float32),
                           rel[shifted, -1] / np.float32(DT), lead)
-        if drift is not None and scales is not None:
+        if offsets is not None and scales is not None:
             base, per_speed = scales[bins].T
             std = (base + per_speed * speed).astype(np.float32)  # (N,) [m/s]
             moved = np.flatnonzero(std > 0)  # agents whose bin has std 0 are left as they are
             if len(moved):
-                offset = drift[moved] * std[moved, None, None]  # (M, S, 2) [m/s]
+                offset = offsets[moved] * std[moved, None, None]  # (M, S, 2) [m/s]
                 out[moved] += offset[:, None] * lead[None, :, None, None]
         for moved, c in ((fast, scale[:, None, None, None]), (newcomers, crowd)):
             if len(moved):  # displacements from the current position, scaled
@@ -221,22 +216,22 @@ def standard_normal_noise(rng: object, num_samples: int, num_agents: int | None 
     return g.standard_normal(shape, dtype=np.float32)
 
 
-def observed_drift_array(drift: object, t_obs: int) -> np.ndarray:
-    """``drift`` as (t_obs, 2) float64 velocity-noise scales per observed-frame bin (base
+def velocity_noise_array(scales: object, t_obs: int) -> np.ndarray:
+    """``scales`` as (t_obs, 2) float64 velocity-noise scales per observed-frame bin (base
     [m/s], per unit of speed [1]); ``ValueError`` unless finite and >= 0."""
-    d = np.asarray(drift, dtype=np.float64)
+    d = np.asarray(scales, dtype=np.float64)
     if d.shape != (t_obs, 2) or not np.all(np.isfinite(d)) or np.any(d < 0):
         raise ValueError(
-            f"observed_drift must be ({t_obs}, 2) scales >= 0 (base [m/s], per speed), got {d}")
+            f"velocity_noise must be ({t_obs}, 2) scales >= 0 (base [m/s], per speed), got {d}")
     return d
 
 
-def observed_anchor_array(anchor: object, t_obs: int) -> np.ndarray:
-    """``anchor`` as (t_obs,) float64 recentring weights per observed-frame bin; ``ValueError``
+def recentre_weight_array(weights: object, t_obs: int) -> np.ndarray:
+    """``weights`` as (t_obs,) float64 recentring weights per observed-frame bin; ``ValueError``
     unless finite and in [0, 1]."""
-    a = np.asarray(anchor, dtype=np.float64)
+    a = np.asarray(weights, dtype=np.float64)
     if a.shape != (t_obs,) or not np.all(np.isfinite(a)) or np.any(a < 0) or np.any(a > 1):
-        raise ValueError(f"observed_anchor must be {t_obs} weights in [0, 1], got {a}")
+        raise ValueError(f"recentre_weight must be {t_obs} weights in [0, 1], got {a}")
     return a
 
 
@@ -248,8 +243,8 @@ def predict_samples(
     return Forecaster(model).predict(histories, num_samples, rng)
 
 
-def _weights_dir() -> Path:
-    return Path(__file__).with_name("weights")
+#: the folder of the shipped weights files ``<split>.pt``
+WEIGHTS_DIR = Path(__file__).with_name("weights")
 
 
 def load_official(split: str, *, zones: ZoneMode = "reference") -> Forecaster:
@@ -265,18 +260,35 @@ def load_official(split: str, *, zones: ZoneMode = "reference") -> Forecaster:
 
 def load_pretrained(split: str, *, path: object = None) -> Forecaster:
     """Our weights trained with ``split`` held out (``predictor/weights/<split>.pt``)."""
-    p = Path(path) if path is not None else _weights_dir() / f"{split}.pt"
+    p = Path(path) if path is not None else WEIGHTS_DIR / f"{split}.pt"
     if not p.is_file():
         raise FileNotFoundError(
-            f"no trained weights at {p}; train with `python -m predictor.train --split {split} "
-            f"--optimizer adam --lr 0.002 --rotate-all --zones reference --ship`"
+            f"no trained weights at {p}; predictor/weights/README.md gives the commands that "
+            f"build them (`python -m predictor.train --split {split} ...`)"
         )
     ck = torch.load(p, map_location="cpu", weights_only=True)
     cfg = json.loads(ck["config"])
     model = SocialImplicit(tuple(cfg["noise_sigmas"]), zones=cfg["zones"])
     model.load_state_dict(ck["state_dict"])
-    meta = json.loads(ck.get("meta", "{}"))
-    return Forecaster(model, name=f"ours-{split}", observed_noise=meta.get("observed_noise"),
-                      observed_drift=meta.get("observed_drift"),
-                      observed_anchor=meta.get("observed_anchor"), speed_ref=meta.get("speed_ref"),
-                      crowd_speed_ref=meta.get("crowd_speed_ref"))
+    meta = corrections_of(json.loads(ck.get("meta", "{}")))
+    return Forecaster(model, name=f"ours-{split}", **meta)
+
+
+#: the meta keys of the corrections (the :class:`Forecaster` arguments of the same names)
+CORRECTION_KEYS = ("observed_noise", "velocity_noise", "recentre_weight", "speed_ref",
+                   "crowd_speed_ref")
+#: earlier names of meta keys, still read from older weights files (policy folders' copies)
+LEGACY_META_KEYS = {"observed_drift": "velocity_noise", "observed_anchor": "recentre_weight"}
+
+
+def corrections_of(meta: dict) -> dict:
+    """The :data:`CORRECTION_KEYS` of a weights file's ``meta`` (None where absent), the keys
+    of :data:`LEGACY_META_KEYS` read under their current names; ``ValueError`` if a file has
+    one correction under both names."""
+    out = {k: meta.get(k) for k in CORRECTION_KEYS}
+    for old, new in LEGACY_META_KEYS.items():
+        if old in meta:
+            if new in meta:
+                raise ValueError(f"weights meta has both {old!r} and {new!r}")
+            out[new] = meta[old]
+    return out

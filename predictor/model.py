@@ -35,9 +35,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from crowdenv.data.trajectories import ANNOTATION_DT
+from predictor.history import DT
 
-DT = ANNOTATION_DT  # [s] between two steps
 ZONE_EDGES = (0.01, 0.1, 1.2)  # [m/s] upper edges of zones 0, 1, 2 (zone 3 is above 1.2 m/s)
 NOISE_SIGMAS = (0.05, 1.0, 4.0, 8.0)  # zone noise std (paper's zone table)
 NOISE_SIGMAS_ETH = (0.175, 1.5, 4.0, 8.0)  # the ETH split's own sigmas

@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from predictor.model import DT, ZONE_EDGES, SocialImplicit
+from predictor.history import DT
+from predictor.model import ZONE_EDGES, SocialImplicit
 
 # neighbour-column types of an agent inside its zone's sub-scene
 _INTERIOR, _FIRST, _LAST, _ONLY = 0, 1, 2, 3

@@ -82,7 +82,7 @@ def test_masked_agents_are_never_read() -> None:
 
 
 def test_online_aggregate_reports_coverage_per_bin() -> None:
-    from predictor.online import PointMetrics, aggregate
+    from predictor.evaluation.online import PointMetrics, aggregate
 
     zeros = np.zeros((3, 2))
     gauss = np.array([[0.5, 3.0], [1.0, 1.0], [2.0, 2.0]])  # md^2 0.25, 9, 1, 1, 4, 4

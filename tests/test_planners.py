@@ -438,7 +438,7 @@ def test_mpc_on_a_weights_folder_with_the_shipped_file_runs_the_same_episodes(tm
     shutil.copy(shipped, same / "hotel.pt")
     ck = torch.load(shipped, map_location="cpu", weights_only=True)
     meta = json.loads(ck["meta"])
-    del meta["observed_anchor"]
+    del meta["recentre_weight"]
     torch.save({**ck, "meta": json.dumps(meta)}, other / "hotel.pt")
     rows = main(["--scenes", "hotel", "--episodes", "2", "--out", str(tmp_path / "out"), "--policies",
                  "mpc:social_implicit", f"mpc:social_implicit:{same}", f"mpc:social_implicit:{other}"])

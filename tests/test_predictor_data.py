@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from predictor import data as pdata
-from predictor.data import (
-    SceneSet,
+from predictor import windows as pdata
+from predictor.training.data import (
     aug_combine,
     aug_flip,
     aug_jitter,
@@ -15,10 +14,8 @@ from predictor.data import (
     aug_rotate,
     aug_speed,
     augment_scene,
-    pad_batch,
-    to_relative,
-    windows_of_recording,
 )
+from predictor.windows import SceneSet, pad_batch, to_relative, windows_of_recording
 
 
 def _recording() -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -6,13 +6,13 @@ from __future__ import annotations
 import pytest
 import torch
 
-from predictor import evaluate as ev
-from predictor.losses import social_loss
+from predictor.evaluation import table1 as ev
+from predictor.training.losses import social_loss
 
 
 def test_official_eth_checkpoint_matches_paper(real_data: None) -> None:
-    from predictor.data import load_scenes
     from predictor.inference import load_official
+    from predictor.windows import load_scenes
 
     torch.set_num_threads(1)
     model = load_official("eth").model

@@ -9,13 +9,13 @@ import torch
 import torch.nn.functional as F
 
 from predictor.inference import Forecaster, load_official
-from predictor.losses import social_loss
 from predictor.model import (
     SocialImplicit,
     displacements_to_positions,
     noise_sigmas_for,
     zone_of,
 )
+from predictor.training.losses import social_loss
 
 
 def _random_model(zones: str = "paper", seed: int = 0) -> SocialImplicit:

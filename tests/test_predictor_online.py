@@ -9,9 +9,7 @@ import pytest
 from crowdenv.data import Recording
 from crowdenv.sim.replay import PedestrianReplay
 from predictor.constant_velocity import ConstantVelocityPredictor
-from predictor.data import aug_truncate
-from predictor.history import extrapolate_back, pad_history, truncate_histories
-from predictor.online import (
+from predictor.evaluation.online import (
     BINS,
     PointMetrics,
     aggregate,
@@ -22,6 +20,8 @@ from predictor.online import (
     points_of_recording,
     sample_scenes,
 )
+from predictor.history import extrapolate_back, pad_history, truncate_histories
+from predictor.training.data import aug_truncate
 
 
 def test_pad_history_known_answer() -> None:
@@ -189,8 +189,8 @@ def test_truncation_augmentation() -> None:
 def test_speed_up_augmentation_scales_every_displacement_by_one_factor(tmp_path) -> None:
     """``--speed-up`` uses ``aug_speed(traj, rng, 1, max)``: one factor in [1, max] for the whole
     scene, every agent's path stretched from its first position; bad settings are refused."""
-    from predictor.data import aug_speed
-    from predictor.train import TrainConfig, train
+    from predictor.training.data import aug_speed
+    from predictor.training.train import TrainConfig, train
 
     rng = np.random.default_rng(3)
     traj = np.cumsum(rng.normal(size=(5, 20, 2)), axis=1)
@@ -269,11 +269,12 @@ def test_noise_factor_scales_our_input_noise_factors_only() -> None:
     import argparse
 
     from predictor.evaluate import main
+    from predictor.evaluation.online_report import _sampler
     from predictor.inference import load_pretrained
-    from predictor.online_report import _sampler
 
     shipped = load_pretrained("hotel").observed_noise
-    a = argparse.Namespace(weights=None, noise_factor=1.5, cv_noise=0.3, full_drift=None, full_noise=None)
+    a = argparse.Namespace(weights=None, noise_factor=1.5, cv_noise=0.3, full_velocity_noise=None,
+                           full_noise=None)
     np.testing.assert_allclose(_sampler("ours", "hotel", a).__self__.observed_noise, 1.5 * shipped)
     with pytest.raises(SystemExit, match="online only"):
         main(["--split", "hotel", "--noise-factor", "2"])
@@ -281,45 +282,46 @@ def test_noise_factor_scales_our_input_noise_factors_only() -> None:
         main(["--split", "hotel", "--protocol", "online", "--noise-factor", "0"])
 
 
-def test_full_drift_sets_the_full_history_row_only() -> None:
-    """``--full-drift BASE PER_SPEED`` gives bin 8 (full histories) that drift and keeps the
-    shipped drift of bins 1..7; it is refused outside the online protocol and for negative scales."""
+def test_full_velocity_noise_sets_the_full_history_row_only() -> None:
+    """``--full-velocity-noise BASE PER_SPEED`` (also spelt ``--full-drift``) gives bin 8 (full
+    histories) that velocity noise and keeps the shipped one of bins 1..7; it is refused outside
+    the online protocol and for negative scales."""
     import argparse
 
     from predictor.evaluate import main
+    from predictor.evaluation.online_report import _sampler
     from predictor.inference import load_pretrained
-    from predictor.online_report import _sampler
 
-    shipped = load_pretrained("zara1").observed_drift
-    np.testing.assert_allclose(shipped[-1], [0.0, 0.05])  # Zara1's stage 10: 0.05 x speed
-    a = argparse.Namespace(weights=None, noise_factor=1.0, cv_noise=0.3, full_drift=[0.2, 0.1],
-                           full_noise=None)
-    drift = _sampler("ours", "zara1", a).__self__.observed_drift
+    shipped = load_pretrained("zara1").velocity_noise
+    np.testing.assert_allclose(shipped[-1], [0.0, 0.05])  # Zara1's full-history selection
+    a = argparse.Namespace(weights=None, noise_factor=1.0, cv_noise=0.3,
+                           full_velocity_noise=[0.2, 0.1], full_noise=None)
+    drift = _sampler("ours", "zara1", a).__self__.velocity_noise
     np.testing.assert_allclose(drift[:-1], shipped[:-1])
     np.testing.assert_allclose(drift[-1], [0.2, 0.1])
-    with pytest.raises(SystemExit, match="--full-drift"):
+    with pytest.raises(SystemExit, match="--full-velocity-noise"):
         main(["--split", "zara2", "--full-drift", "0.2", "0"])
-    with pytest.raises(SystemExit, match="--full-drift"):
-        main(["--split", "zara2", "--protocol", "online", "--full-drift", "-0.1", "0"])
+    with pytest.raises(SystemExit, match="--full-velocity-noise"):
+        main(["--split", "zara2", "--protocol", "online", "--full-velocity-noise", "-0.1", "0"])
 
 
 def test_full_noise_sets_the_full_history_factor_only() -> None:
-    """``--full-noise F`` sets bin 8's input-noise factor (with ``--full-drift``: the full-history
-    experiment) and keeps bins 1..7 as shipped; refused outside the online protocol and below 0."""
+    """``--full-noise F`` sets bin 8's input-noise factor and keeps bins 1..7 as shipped; refused
+    outside the online protocol and below 0."""
     import argparse
 
     from predictor.evaluate import main
+    from predictor.evaluation.online_report import _sampler
     from predictor.inference import load_pretrained
-    from predictor.online_report import _sampler
 
     shipped = load_pretrained("zara2")
     assert shipped.observed_noise[-1] == 1.0  # the shipped files keep full histories as trained
-    a = argparse.Namespace(weights=None, noise_factor=1.0, cv_noise=0.3, full_drift=[0.15, 0.2],
+    a = argparse.Namespace(weights=None, noise_factor=1.0, cv_noise=0.3, full_velocity_noise=[0.15, 0.2],
                            full_noise=0.5)
     fc = _sampler("ours", "zara2", a).__self__
     np.testing.assert_allclose(fc.observed_noise[:-1], shipped.observed_noise[:-1])
     assert fc.observed_noise[-1] == 0.5
-    np.testing.assert_allclose(fc.observed_drift[-1], [0.15, 0.2])
+    np.testing.assert_allclose(fc.velocity_noise[-1], [0.15, 0.2])
     with pytest.raises(SystemExit, match="--full-noise"):
         main(["--split", "zara2", "--full-noise", "0.5"])
     with pytest.raises(SystemExit, match="--full-noise"):
@@ -349,7 +351,7 @@ def test_online_report_writes_coverage(tmp_path) -> None:  # noqa: ANN001
 def test_comparison_table_marks_lost_bins() -> None:
     """The repeated-draw report: a bin is lost where either difference is >= 0, marked where
     that loss is beyond 2 standard errors; bins without losses read "none"."""
-    from predictor.online_report import comparison_table
+    from predictor.evaluation.online_report import comparison_table
 
     def res(fde: dict[str, float]) -> dict[str, dict[str, float]]:
         return {str(b): {"ade": 0.3, "fde": fde.get(str(b), 0.5), "ade_se": 0.003,

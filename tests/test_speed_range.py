@@ -1,8 +1,9 @@
-"""The speed reference of :class:`predictor.inference.Forecaster` (``speed_ref``, stage 5):
-agents faster than it are forecast on their history slowed down to it, with the displacements
-scaled back; slower agents and forecasters without a reference are untouched; the reference is
-a quantile of the online val speeds (``predictor.speed_range``). Stage 6, ``crowd_speed_ref``:
-agents seen once are scaled to the speed of their crowd when it walks faster than the val median."""
+"""The speed range of :class:`predictor.inference.Forecaster` (``speed_ref``): agents faster
+than it are forecast on their history slowed down to it, with the displacements scaled back;
+slower agents and forecasters without a reference are untouched; the reference is a quantile of
+the online val speeds (:mod:`predictor.training.calibrate`, ``speed-range``). The crowd speed
+(``crowd_speed_ref``): agents seen once are scaled to the speed of their crowd when it walks
+faster than the val median."""
 
 from __future__ import annotations
 
@@ -12,10 +13,10 @@ import numpy as np
 import pytest
 import torch
 
+from predictor.evaluation.online import OnlinePoints, load_points
+from predictor.history import DT
 from predictor.inference import Forecaster, load_pretrained
-from predictor.model import DT
-from predictor.online import OnlinePoints, load_points
-from predictor.speed_range import (
+from predictor.training.calibrate import (
     CROWD_SPEED_QUANTILE,
     SPEED_REF_QUANTILE,
     last_speeds,
@@ -26,10 +27,10 @@ SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 
 
 def _forecaster(speed_ref: float | None, crowd_speed_ref: float | None = None) -> Forecaster:
-    """The shipped ETH model with a drift and a recentring in every bin (so the test covers the
+    """The shipped ETH model with a velocity noise and a recentring in every bin (so the test covers the
     whole forecast, not the model alone)."""
     model = load_pretrained("eth").model
-    return Forecaster(model, observed_drift=[[0.1, 0.1]] * 8, observed_anchor=[0.5] * 8,
+    return Forecaster(model, velocity_noise=[[0.1, 0.1]] * 8, recentre_weight=[0.5] * 8,
                       speed_ref=speed_ref, crowd_speed_ref=crowd_speed_ref)
 
 
@@ -125,7 +126,7 @@ def test_shipped_weights_carry_the_val_speed_references() -> None:
     """Each shipped file's ``speed_ref`` is the :data:`SPEED_REF_QUANTILE` quantile of its
     split's online val speeds, its ``crowd_speed_ref`` the :data:`CROWD_SPEED_QUANTILE` one, and
     the forecaster loads both."""
-    from predictor.train import WEIGHTS_DIR
+    from predictor.inference import WEIGHTS_DIR
 
     for split in SPLITS:
         ck = torch.load(WEIGHTS_DIR / f"{split}.pt", map_location="cpu", weights_only=True)

@@ -18,8 +18,9 @@ Rules (tested):
   the episode end, so running values in ``info`` move in steps.
 
 Running values: ``pred_ade`` and ``pred_fde`` average over scored pedestrians; ``pred_kde`` is the
-KDE NLL [nats] of :func:`predictor.metrics.kde_log_density` (clipped at :data:`KDE_CLIP`), averaged
-per forecast over its non-degenerate points and then over forecasts, and is absent while no
+KDE NLL [nats] of :func:`predictor.metrics.kde_log_density` (clipped at
+:data:`predictor.metrics.KDE_CLIP`), averaged per forecast over its non-degenerate points and
+then over forecasts, and is absent while no
 forecast had a non-degenerate point (deterministic forecasts: S < 3 or identical samples); ``pred_amd`` and
 ``pred_amv`` follow the Table-1 reading of :func:`predictor.metrics.amd_amv`, each forecast being
 one "scene" (per-forecast AMD and AMV, averaged over forecasts). ``pred_count`` is the number of
@@ -35,7 +36,6 @@ import numpy as np
 from crowdenv.sim.replay import PedestrianReplay
 
 BATCH = 8  # matured forecasts scored together
-KDE_CLIP = -20.0  # [nats] log-density floor, as predictor.metrics.kde_nll
 
 
 @dataclass
@@ -92,7 +92,7 @@ class OnlineForecastMetrics:
             self._score()
 
     def _score(self) -> None:
-        from predictor.metrics import amd_amv, kde_log_density, per_sample_errors
+        from predictor.metrics import KDE_CLIP, amd_amv, kde_log_density, per_sample_errors
 
         b = len(self.ready)
         n = max(gt.shape[0] for gt, _ in self.ready)

@@ -9,7 +9,7 @@ with a leading batch axis B and an agent mask (B, N) for many scenes; float32 or
   eigenvalue of the GMM covariance (AMV [m^2]); ``reading="table1"`` (default) aggregates as
   the paper's published evaluation behind its Table 1, ``reading="formula"`` as its equations
 * ``amd_amv_gaussian``: the same from a mean and covariance (ensembles, deterministic models)
-* ``kde_nll`` [nats]
+* ``kde_nll`` [nats], its log-density floor ``KDE_CLIP``
 * ``gaussian_coverage``: the share of ground truths inside the central q region of the samples'
   Gaussian fit (a calibration check: q when calibrated)
 * ``fit_gmm_batched``: the batched GMM fit itself
@@ -28,7 +28,7 @@ from .coverage import (
 )
 from .displacement import best_of_n_ade_fde, mean_ade_fde, per_sample_errors
 from .gmm import GmmFit, component_cap, fit_gmm_batched, n_free_parameters
-from .kde import kde_log_density, kde_nll
+from .kde import KDE_CLIP, kde_log_density, kde_nll
 from .mahalanobis import (
     DENSITIES,
     mahalanobis,
@@ -41,6 +41,7 @@ __all__ = [
     "CALIBRATED_MEAN_MD",
     "DEFAULT_READING",
     "DENSITIES",
+    "KDE_CLIP",
     "READINGS",
     "AmdAmv",
     "GmmFit",

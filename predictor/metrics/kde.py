@@ -2,7 +2,8 @@
 
 Per point, a Gaussian KDE of the S samples with scipy's defaults (``scipy.stats.gaussian_kde``:
 kernel covariance = unbiased sample covariance x Scott's factor^2, factor = S^(-1/6) in 2-D),
-evaluated at the ground truth; the log-density is clipped from below at ``clip`` (-20) and
+evaluated at the ground truth; the log-density is clipped from below at ``clip``
+(:data:`KDE_CLIP`, -20) and
 negated. Vectorised over points (a logsumexp over samples), no per-point scipy object.
 
 Degenerate points -- S < 3, or samples on a line or a single location (the sample covariance
@@ -23,6 +24,7 @@ from scipy.special import logsumexp
 from ._backend import kernels
 from ._inputs import prepare, scatter, scene_chunks
 
+KDE_CLIP = -20.0  #: [nats] the log-density floor of the KDE NLL (every site that clips uses this)
 CHUNK_SAMPLES = 1 << 21  # points x samples per chunk
 
 _LOG_2PI = math.log(2.0 * math.pi)
@@ -75,7 +77,7 @@ def kde_nll(
     gt: np.ndarray,
     samples: np.ndarray,
     mask: np.ndarray | None = None,
-    clip: float = -20.0,
+    clip: float = KDE_CLIP,
     *,
     reduction: Literal["scene", "point"] = "scene",
 ) -> float:

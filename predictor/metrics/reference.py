@@ -17,6 +17,8 @@ from scipy.stats import gaussian_kde
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
+from .kde import KDE_CLIP
+
 
 def component_cap(n_samples: int, max_components: int) -> int:
     k = max_components
@@ -135,7 +137,7 @@ def amd_amv(
     }
 
 
-def kde_nll(gt: np.ndarray, samples: np.ndarray, clip: float = -20.0) -> float:
+def kde_nll(gt: np.ndarray, samples: np.ndarray, clip: float = KDE_CLIP) -> float:
     """Mean over points of -max(log KDE(gt), clip), scipy's Gaussian KDE (Scott bandwidth)."""
     t_len, n_len = gt.shape[:2]
     total = 0.0

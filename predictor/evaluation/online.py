@@ -34,12 +34,12 @@ import numpy as np
 
 from crowdenv.data import Recording
 from predictor.history import OBS_LEN, PRED_LEN, extrapolate_back
+from predictor.metrics import KDE_CLIP
 from predictor.metrics.coverage import DEFAULT_LEVELS
 
 #: (histories (N, 8, 2) [m], num_samples, rng, observed frames (N,)) -> samples (N, 12, S, 2) [m]
 SampleFn = Callable[[np.ndarray, int, np.random.Generator, np.ndarray], np.ndarray]
 BINS = tuple(range(1, OBS_LEN + 1))  #: observed-frame bins (8 = 8 or more)
-KDE_CLIP = -20.0  #: log-density floor of the KDE NLL (as :func:`predictor.metrics.kde_nll`)
 
 
 def _coverage_key(level: float) -> str:

@@ -1,4 +1,4 @@
-"""``python -m predictor.evaluate --protocol online``: run :mod:`predictor.online` for our
+"""``python -m predictor.evaluate --protocol online``: run :mod:`predictor.evaluation.online` for our
 weights, the official checkpoints and constant velocity, print and write the tables."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from predictor.constant_velocity import ConstantVelocityPredictor
-from predictor.online import BINS, compare_bins, evaluate_online, load_points
+from predictor.evaluation.online import BINS, compare_bins, evaluate_online, load_points
 
 MODEL_LABELS = {"ours": "ours", "official": "official", "cv": "CV"}
 
@@ -27,11 +27,11 @@ def _sampler(name: str, split: str, a: argparse.Namespace):
         fc.observed_noise = fc.observed_noise * a.noise_factor  # 1: the weights as shipped
         if a.full_noise is not None:  # bin 8's own factor (shipped: 1)
             fc.observed_noise[-1] = a.full_noise
-        if a.full_drift is not None:  # a velocity drift for full histories too (shipped: none)
-            drift = fc.observed_drift if fc.observed_drift is not None else np.zeros((fc.obs_len, 2))
-            drift = drift.copy()
-            drift[-1] = a.full_drift
-            fc.observed_drift = drift
+        if a.full_velocity_noise is not None:  # bin 8's velocity noise set to the flag's
+            scales = (fc.velocity_noise if fc.velocity_noise is not None
+                      else np.zeros((fc.obs_len, 2))).copy()
+            scales[-1] = a.full_velocity_noise
+            fc.velocity_noise = scales
         return fc.predict
     if name == "official":
         return load_official(split).predict
@@ -167,8 +167,9 @@ def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
           f"(Table-1 reading, {a.dist_samples} samples), KDE NLL [nats], coverage of the central "
           f"50 % / 90 % regions of the samples' Gaussian fit (calibrated: 0.50/0.90); CV noise "
           f"{a.cv_noise} m/s; our noise factors x{a.noise_factor:g}"
-          + ("" if a.full_drift is None else
-             f"; full-history drift {a.full_drift[0]:g} m/s + {a.full_drift[1]:g} x speed")
+          + ("" if a.full_velocity_noise is None else
+             f"; full-history velocity noise {a.full_velocity_noise[0]:g} m/s + "
+             f"{a.full_velocity_noise[1]:g} x speed")
           + ("" if a.full_noise is None else f"; full-history noise factor {a.full_noise:g}")
           + ".", ""]
     md.append(summary_table(all_res))
@@ -189,7 +190,7 @@ def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
         "part": a.part, "bon_samples": a.bon_samples, "bon_draws": a.bon_draws,
         "dist_samples": a.dist_samples,
         "seed": a.seed, "cv_noise": a.cv_noise, "noise_factor": a.noise_factor,
-        "full_drift": a.full_drift, "full_noise": a.full_noise,
+        "full_velocity_noise": a.full_velocity_noise, "full_noise": a.full_noise,
         "seconds": round(total, 1), "timing": timing,
         "results": all_res,
     }, indent=2, default=float))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -24,11 +25,14 @@ def read_meta(path: Path) -> dict[str, Any]:
     return json.loads(ck.get("meta", "{}"))
 
 
-def update_meta(path: Path, updates: dict[str, Any]) -> None:
-    """Set the ``updates`` keys in the ``meta`` JSON of the weights file ``path`` (the model's
-    weights and the other keys unchanged; rewritten atomically)."""
+def update_meta(path: Path, updates: dict[str, Any], drop: Iterable[str] = ()) -> None:
+    """Set the ``updates`` keys in the ``meta`` JSON of the weights file ``path`` and remove
+    the ``drop`` keys (the model's weights and the other keys unchanged; rewritten
+    atomically)."""
     ck = torch.load(path, map_location="cpu", weights_only=True)
     meta = json.loads(ck.get("meta", "{}"))
+    for key in drop:
+        meta.pop(key, None)
     meta.update(updates)
     ck["meta"] = json.dumps(meta)
     save_checkpoint(ck, path)

@@ -1,6 +1,6 @@
 """The paper's shift experiment: move every predicted sample by a constant and re-measure.
 
-    python -m predictor.sensitivity --split zara1 [--weights ours|official]
+    python experiments/shift_sensitivity.py --split zara1 [--weights ours|official]
 
 Every sample position is shifted by ``d`` [m] in both x and y (as in the authors' script),
 for d in -0.1, -0.01, 0, +0.01, +0.1. The samples are drawn once (same seed for every shift),
@@ -17,9 +17,9 @@ from pathlib import Path
 import torch
 
 from crowdenv.data.catalog import SPLITS
-from predictor.data import load_scenes
-from predictor.evaluate import evaluate_model
+from predictor.evaluation.table1 import evaluate_model
 from predictor.inference import load_official, load_pretrained
+from predictor.windows import load_scenes
 
 SHIFTS = (-0.1, -0.01, 0.0, 0.01, 0.1)  # [m]
 

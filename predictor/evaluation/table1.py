@@ -1,0 +1,282 @@
+"""Table-1 style evaluation of Social-Implicit on the ETH/UCY test parts.
+
+    python -m predictor.evaluate --split eth            # one split
+    python -m predictor.evaluate --split all            # all five and the mean
+
+For every split and model (our shipped weights and the authors' checkpoints side by side):
+best-of-20 ADE/FDE [m], and AMD/AMV and KDE NLL from 1000 samples, using
+:mod:`predictor.metrics` (``best_of_n_ade_fde``, ``amd_amv``, ``kde_nll``). All metrics are
+pooled over every test agent (and step) of the split, like the authors' scripts. Writes
+``<out>/table1.json`` and ``<out>/table1.md`` and prints the markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from predictor.inference import Forecaster, load_official, load_pretrained
+from predictor.model import SocialImplicit
+from predictor.windows import SceneSet, load_scenes, prepare_batch
+
+#: The paper's Social-Implicit row of Table 1: ADE, FDE, AMD, AMV, KDE.
+PAPER = {
+    "eth": (0.66, 1.44, 3.05, 0.127, 5.08),
+    "hotel": (0.20, 0.36, 0.58, 0.410, 0.59),
+    "univ": (0.31, 0.60, 1.65, 0.148, 1.67),
+    "zara1": (0.25, 0.50, 1.72, 0.078, 1.24),
+    "zara2": (0.22, 0.43, 1.16, 0.106, 0.69),
+    "mean": (0.33, 0.67, 1.63, 0.174, 1.85),
+}
+KEYS = ("ade", "fde", "amd", "amv", "kde")
+_EVAL_VERSION = 1
+
+
+def _metric_functions() -> tuple[Callable, Callable, str]:
+    """(best-of-N, per-scene AMD/AMV/KDE, source), all from :mod:`predictor.metrics`."""
+    from predictor.metrics import amd_amv, best_of_n_ade_fde, kde_nll
+
+    def scene_dist(
+        gt: np.ndarray, samples: np.ndarray, mask: np.ndarray, seed: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r = amd_amv(gt, samples, mask=mask, seed=seed, reading="table1")
+        kde = np.array([kde_nll(gt[i], samples[i], mask=mask[i]) for i in range(len(gt))])
+        return np.asarray(r.scene_amd), np.asarray(r.scene_amv), kde
+
+    return best_of_n_ade_fde, scene_dist, "predictor.metrics"
+
+
+# ------------------------------------------------------------------------------ sampling
+@torch.no_grad()
+def iter_samples(
+    model: SocialImplicit,
+    scenes: SceneSet,
+    num_samples: int,
+    *,
+    seed: int = 0,
+    max_agents: int = 256,
+    scene_stride: int = 1,
+) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Batches of scenes: gt (B, T, Nmax, 2), samples (B, T, Nmax, S, 2) future positions [m]
+    and the agent mask (B, Nmax).
+
+    Scenes (every ``scene_stride``-th) are batched up to ``max_agents`` agents; the noise is
+    drawn from one torch generator seeded with ``seed``.
+    """
+    gen = torch.Generator().manual_seed(seed)
+    model.eval()
+    ids = list(range(0, len(scenes), scene_stride))
+    sizes = scenes.sizes()
+    i = 0
+    while i < len(ids):
+        j, count = i, 0
+        while j < len(ids) and (j == i or count + sizes[ids[j]] <= max_agents):
+            count += int(sizes[ids[j]])
+            j += 1
+        batch = [scenes.scene(q) for q in ids[i:j]]
+        obs_rel, tgt_rel, mask, last = prepare_batch(batch)
+        pred = model(obs_rel, mask, num_samples, generator=gen)  # (B, S, N, T, 2)
+        pos = torch.cumsum(pred.double(), -2) + last.double()[:, None, :, None]
+        gt = torch.cumsum(tgt_rel.double(), -2) + last.double()[:, :, None]  # (B, N, T, 2)
+        m = mask.numpy()
+        smp = pos.permute(0, 3, 2, 1, 4).numpy()  # (B, T, N, S, 2)
+        smp[~np.broadcast_to(m[:, None], smp.shape[:3])] = 0.0
+        yield gt.permute(0, 2, 1, 3).numpy(), smp, m
+        i = j
+
+
+@dataclass
+class SplitResult:
+    """Metrics of one model on one split: ADE/FDE pooled over agents (best of N), AMD/AMV/KDE
+    per scene and then averaged over scenes (as the paper's evaluation)."""
+
+    ade: float
+    fde: float
+    amd: float
+    amv: float
+    kde: float
+    agents: int
+    scenes: int
+    seconds: float
+
+    def row(self) -> tuple[float, ...]:
+        return (self.ade, self.fde, self.amd, self.amv, self.kde)
+
+
+def evaluate_model(
+    model: SocialImplicit,
+    scenes: SceneSet,
+    *,
+    bon_samples: int = 20,
+    dist_samples: int = 1000,
+    seed: int = 0,
+    shift: float = 0.0,
+    with_distribution: bool = True,
+    scene_stride: int = 1,
+) -> SplitResult:
+    """Best-of-``bon_samples`` ADE/FDE and AMD/AMV/KDE from ``dist_samples`` samples.
+
+    ``shift`` [m] is added to every sample's x and y (the paper's shift experiment,
+    ``experiments/shift_sensitivity.py``);
+    ``scene_stride`` > 1 uses every n-th test scene for AMD/AMV/KDE only (to save time).
+    """
+    bon, scene_dist, _ = _metric_functions()
+    t0 = time.perf_counter()
+    ade_sum = fde_sum = 0.0
+    agents = 0
+    for gt, smp, m in iter_samples(model, scenes, bon_samples, seed=seed):
+        a, f = bon(gt, smp + shift, mask=m)
+        n = int(m.sum())
+        ade_sum += a * n
+        fde_sum += f * n
+        agents += n
+    amd = amv = kd = math.nan
+    n_scenes = 0
+    if with_distribution and dist_samples > 0:
+        amds, amvs, kdes = [], [], []
+        for q, (gt, smp, m) in enumerate(
+            iter_samples(model, scenes, dist_samples, seed=seed + 1, max_agents=64,
+                         scene_stride=scene_stride)
+        ):
+            d_amd, d_amv, d_kde = scene_dist(gt, smp + shift * m[:, None, :, None, None], m,
+                                             seed + q)
+            amds.append(d_amd)
+            amvs.append(d_amv)
+            kdes.append(d_kde)
+        amd_a, amv_a, kde_a = (np.concatenate(x) for x in (amds, amvs, kdes))
+        amd, amv, kd = float(np.nanmean(amd_a)), float(np.nanmean(amv_a)), float(np.nanmean(kde_a))
+        n_scenes = len(amd_a)
+    return SplitResult(
+        ade_sum / agents, fde_sum / agents, amd, amv, kd, agents, n_scenes,
+        time.perf_counter() - t0,
+    )
+
+
+def _fmt(row: tuple[float, ...] | None) -> str:
+    if row is None:
+        return "-"
+    ade, fde, amd, amv, kde = row
+    return f"{ade:.2f}/{fde:.2f}<br>{amd:.2f}/{amv:.3f}<br>{kde:.2f}"
+
+
+def markdown_table(results: dict[str, dict[str, tuple[float, ...]]], splits: list[str]) -> str:
+    """Rows = models, columns = splits (+ mean, (AMD+AMV)/2) as in the paper's Table 1."""
+    cols = list(splits) + (["mean"] if len(splits) > 1 else [])
+    head = "| model | " + " | ".join(cols) + " | (AMD+AMV)/2 |"
+    lines = [
+        "Cells: ADE/FDE (best of 20) [m], AMD/AMV (1000 samples), KDE NLL [nats].",
+        "",
+        head,
+        "|" + "---|" * (len(cols) + 2),
+    ]
+    for name, per in results.items():
+        cells = [_fmt(per.get(c)) for c in cols]
+        last = per.get(cols[-1])
+        score = f"{0.5 * (last[2] + last[3]):.2f}" if last is not None else "-"
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {score} |")
+    return "\n".join(lines) + "\n"
+
+
+def _cache_key(name: str, split: str, model: SocialImplicit, a: argparse.Namespace,
+               source: str, stride: int) -> str:
+    """Hash of everything a result depends on: the weights and the settings."""
+    h = hashlib.sha256()
+    for v in model.state_dict().values():
+        h.update(v.detach().to(torch.float64).numpy().tobytes())
+    h.update(json.dumps([name, split, model.zones, a.bon_samples, a.dist_samples, a.seed,
+                         stride, source, _EVAL_VERSION]).encode())
+    return h.hexdigest()[:16]
+
+
+def run_table1(a: argparse.Namespace, splits: list[str]) -> dict:
+    """The Table-1 evaluation of the ``--protocol table1`` arguments ``a`` on ``splits``: prints
+    and writes the table (``<out>/table1_<splits>.{md,json}``); returns the results."""
+    models = [m.strip() for m in (a.models or "ours,official").split(",") if m.strip()]
+    for m in models:
+        if m not in ("ours", "official"):
+            raise SystemExit(f"unknown model {m!r} for table1; expected ours, official")
+    *_, source = _metric_functions()
+    print(f"metrics: {source}")
+    def ours(split: str) -> Forecaster:
+        path = a.weights
+        if path is not None and Path(path).is_dir():
+            path = Path(path) / f"{split}.pt"
+        return load_pretrained(split, path=path)
+
+    loaders: dict[str, Callable[[str], Forecaster]] = {"ours": ours, "official": load_official}
+    results: dict[str, dict[str, tuple[float, ...]]] = {}
+    details: dict[str, dict[str, dict]] = {}
+    for name in models:
+        label = {"ours": "Social-Implicit (ours)", "official": "official checkpoint"}[name]
+        results[label] = {}
+        details[name] = {}
+        for s in splits:
+            fc = loaders[name](s)
+            model = fc.model
+            scenes = load_scenes(s, "test")
+            stride = a.scene_stride
+            if a.max_dist_scenes > 0:
+                stride = max(stride, math.ceil(len(scenes) / a.max_dist_scenes))
+            key = _cache_key(name, s, model, a, source, stride)
+            cache = a.out / "cache" / f"{name}_{s}_{key}.json"
+            if cache.is_file() and not a.no_cache:
+                d = json.loads(cache.read_text())
+                d.setdefault("test_scenes", len(scenes))
+                d.setdefault("scene_stride", stride)
+                print(f"{name:8s} {s:6s} (cached {cache.name})")
+            else:
+                r = evaluate_model(
+                    model, scenes, bon_samples=a.bon_samples,
+                    dist_samples=a.dist_samples, seed=a.seed, scene_stride=stride,
+                )
+                d = {**dict(zip(KEYS, r.row(), strict=True)), "agents": r.agents,
+                     "scenes": r.scenes, "scene_stride": stride, "test_scenes": len(scenes),
+                     "seconds": round(r.seconds, 1), "zones": model.zones}
+                cache.parent.mkdir(parents=True, exist_ok=True)
+                cache.write_text(json.dumps(d, indent=2))
+            results[label][s] = tuple(d[k] for k in KEYS)
+            details[name][s] = d
+            print(f"{name:8s} {s:6s} ADE/FDE {d['ade']:.3f}/{d['fde']:.3f}  AMD/AMV "
+                  f"{d['amd']:.3f}/{d['amv']:.3f}  KDE {d['kde']:.2f}  ({d['agents']} agents; "
+                  f"AMD/AMV/KDE on {d.get('scenes', '?')} of {d.get('test_scenes', '?')} scenes; "
+                  f"{d['seconds']:.0f} s)", flush=True)
+        if len(splits) > 1:
+            results[label]["mean"] = tuple(
+                float(np.mean([results[label][s][i] for s in splits])) for i in range(5)
+            )
+    results["paper (Table 1)"] = {s: PAPER[s] for s in splits}
+    if len(splits) > 1:
+        results["paper (Table 1)"]["mean"] = (
+            PAPER["mean"] if len(splits) == 5 else tuple(
+                float(np.mean([PAPER[s][i] for s in splits])) for i in range(5)
+            )
+        )
+    md = markdown_table(results, splits)
+    used = []
+    for name in models:
+        for s in splits:
+            d = details[name][s]
+            used.append(f"{name} {s} {d.get('scenes', '?')}/{d.get('test_scenes', '?')}")
+    md += ("\nTest scenes used for AMD/AMV/KDE (ADE/FDE always use all): "
+           + ", ".join(used) + f". Metrics: {source}.\n")
+    a.out.mkdir(parents=True, exist_ok=True)
+    tag = "all" if len(splits) == 5 else "_".join(splits)
+    (a.out / f"table1_{tag}.md").write_text(md)
+    (a.out / f"table1_{tag}.json").write_text(json.dumps(
+        {"metrics": source, "bon_samples": a.bon_samples, "dist_samples": a.dist_samples,
+         "seed": a.seed, "results": details,
+         "table": {k: {s: list(v) for s, v in d.items()} for k, d in results.items()}},
+        indent=2,
+    ))
+    print(md)
+    print(f"wrote {a.out / f'table1_{tag}.md'} and .json")
+    return results
