@@ -1,14 +1,15 @@
-"""Trajectory forecasting: Social-Implicit model, baselines, training and evaluation metrics.
+"""Trajectory forecasting for crowdenv: the Social-Implicit forecaster and constant velocity.
 
 Kept import-light: ``import predictor.metrics`` must not pull in torch or the model code; the
-Social-Implicit names below are imported lazily on first access.
+names below are imported lazily on first access.
 
 Public API (what the environment calls)::
 
-    from predictor import Forecaster, load_pretrained, load_official, SocialImplicit
+    from predictor import ConstantVelocityPredictor, Forecaster, load_official, load_pretrained
 
     fc = load_pretrained("eth")             # our weights, trained with the ETH scene held out
     fc = load_official("eth")               # the authors' checkpoint (zones="reference")
+    cv = ConstantVelocityPredictor(0.3)     # constant velocity with 0.3 m/s velocity noise
     samples = fc.predict(histories, num_samples, rng)
 
 ``Forecaster.predict(histories, num_samples, rng) -> np.ndarray``: ``histories`` (N, 8, 2)
@@ -17,6 +18,11 @@ absolute positions [m], 0.4 s apart, the last row the current position; returns
 ``numpy.random.Generator``, a ``torch.Generator`` or an int seed (same seed, same output).
 N = 0 gives an empty (0, 12, S, 2) array. Non-finite input or a wrong shape raises
 ``ValueError``. The model runs in float32 on the CPU.
+
+Subpackages: :mod:`predictor.metrics` (ADE/FDE, AMD/AMV, KDE NLL; numpy only),
+:mod:`predictor.training` (training and the corrections chosen on validation) and
+:mod:`predictor.evaluation` (Table 1 and the online protocol); the inference modules never
+import the last two.
 """
 
 from __future__ import annotations
@@ -29,6 +35,8 @@ _LAZY = {
     "load_pretrained": "predictor.inference",
     "load_official": "predictor.inference",
     "predict_samples": "predictor.inference",
+    "ConstantVelocityPredictor": "predictor.constant_velocity",
+    "StaticPredictor": "predictor.constant_velocity",
 }
 
 __all__ = sorted(_LAZY)

@@ -263,8 +263,8 @@ def load_pretrained(split: str, *, path: object = None) -> Forecaster:
     p = Path(path) if path is not None else WEIGHTS_DIR / f"{split}.pt"
     if not p.is_file():
         raise FileNotFoundError(
-            f"no trained weights at {p}; predictor/weights/README.md gives the commands that "
-            f"build them (`python -m predictor.train --split {split} ...`)"
+            f"no trained weights at {p}; `bash scripts/rebuild_weights.sh {split}` builds them "
+            f"(predictor/weights/README.md)"
         )
     ck = torch.load(p, map_location="cpu", weights_only=True)
     cfg = json.loads(ck["config"])

@@ -196,14 +196,16 @@ class SocialImplicit(nn.Module):
             return self._forward_matmul(obs_rel, mask, noise, zone)
         return self._forward_conv(obs_rel, mask, noise, zone)
 
+    def _sizes(self, obs_rel: torch.Tensor, noise: torch.Tensor) -> tuple:
+        """(scenes B, agents N, samples K, dtype, device, zone count) of a forward call."""
+        b, n = obs_rel.shape[:2]
+        return b, n, noise.shape[1], obs_rel.dtype, obs_rel.device, self.num_zones
+
     def _forward_conv(
         self, obs_rel: torch.Tensor, mask: torch.Tensor, noise: torch.Tensor, zone: torch.Tensor
     ) -> torch.Tensor:
         """Convolution implementation (differentiable; used for training)."""
-        b, n = obs_rel.shape[:2]
-        k = noise.shape[1]
-        dtype, dev = obs_rel.dtype, obs_rel.device
-        z_count = self.num_zones
+        b, n, k, dtype, dev, z_count = self._sizes(obs_rel, noise)
 
         # -- Social-Zones: every zone's agents form their own sub-scenes. All sub-scenes of the
         # batch are laid side by side along one agent axis with an empty (zero) column between
@@ -326,10 +328,7 @@ class SocialImplicit(nn.Module):
         self, obs_rel: torch.Tensor, mask: torch.Tensor, noise: torch.Tensor, zone: torch.Tensor
     ) -> torch.Tensor:
         """Same maths as :meth:`_forward_conv` with two batched matmuls (fast inference)."""
-        b, n = obs_rel.shape[:2]
-        k = noise.shape[1]
-        dtype, dev = obs_rel.dtype, obs_rel.device
-        z_count = self.num_zones
+        b, n, k, dtype, dev, z_count = self._sizes(obs_rel, noise)
         p, t, tp = self.p, self.t_obs, self.t_pred
         f = p * t
         w1, b1, w2, b2 = (m.to(dtype) for m in self.column_matrices())

@@ -249,7 +249,7 @@ def test_official_checkpoint_loads_and_unused_cells_are_zero(real_data: None) ->
 def test_load_pretrained_missing_file_is_clear(tmp_path) -> None:
     from predictor.inference import load_pretrained
 
-    with pytest.raises(FileNotFoundError, match="predictor.train"):
+    with pytest.raises(FileNotFoundError, match="rebuild_weights"):
         load_pretrained("eth", path=tmp_path / "nope.pt")
 
 

@@ -139,3 +139,29 @@ def test_shipped_weights_carry_the_val_speed_references() -> None:
         crowd = speed_reference(load_points(split, "val"), CROWD_SPEED_QUANTILE)
         assert meta["crowd_speed_ref"] == pytest.approx(crowd, rel=1e-12)
         assert load_pretrained(split).crowd_speed_ref == pytest.approx(crowd, rel=1e-12)
+
+
+def test_the_calibration_command_sets_a_step_and_records_it(tmp_path) -> None:
+    """``python -m predictor.training.calibrate --steps speed-range`` on a file whose meta uses
+    the earlier key names: the step's value and table are stored, its name is appended to the
+    recipe, the corrections are rewritten under their current names and the forecasts are
+    unchanged; an unknown step is refused by name."""
+    from predictor.inference import WEIGHTS_DIR
+    from predictor.training.calibrate import main
+
+    ck = torch.load(WEIGHTS_DIR / "hotel.pt", map_location="cpu", weights_only=True)
+    meta = json.loads(ck["meta"])
+    old = {k: v for k, v in meta.items() if k not in ("velocity_noise", "speed_ref")}
+    old["observed_drift"] = old.pop("velocity_noise", meta["velocity_noise"])
+    old["recipe"] = {"steps": ["train"]}
+    path = tmp_path / "hotel.pt"
+    torch.save({**ck, "meta": json.dumps(old)}, path)
+    main(["--split", "hotel", str(path), "--steps", "speed-range"])
+    new = json.loads(torch.load(path, map_location="cpu", weights_only=True)["meta"])
+    assert new["speed_ref"] == meta["speed_ref"] and new["recipe"] == {"steps": ["train", "speed-range"]}
+    assert "observed_drift" not in new and new["velocity_noise"] == meta["velocity_noise"]
+    hist = _walk([0.5, 1.0, 3.0])
+    np.testing.assert_array_equal(load_pretrained("hotel", path=path).predict(hist, 20, 2),
+                                  load_pretrained("hotel").predict(hist, 20, 2))
+    with pytest.raises(SystemExit, match="no-such-step"):
+        main(["--split", "hotel", str(path), "--steps", "no-such-step"])

@@ -617,10 +617,12 @@ def run_step(path: Path, split: str, name: str) -> dict:
 
 def record_step(path: Path, name: str, updates: dict) -> None:
     """Store ``updates`` and the step ``name`` (appended to ``meta["recipe"]["steps"]``) in the
-    meta of the weights file ``path``; the corrections' earlier key names are dropped."""
-    recipe = dict(read_meta(path).get("recipe") or {})
+    meta of the weights file ``path``; corrections under their earlier key names are renamed."""
+    meta = read_meta(path)
+    renamed = {new: meta[old] for old, new in LEGACY_META_KEYS.items() if old in meta}
+    recipe = dict(meta.get("recipe") or {})
     recipe["steps"] = [*recipe.get("steps", []), name]
-    update_meta(path, {**updates, "recipe": recipe}, drop=LEGACY_CORRECTION_KEYS)
+    update_meta(path, {**renamed, **updates, "recipe": recipe}, drop=LEGACY_CORRECTION_KEYS)
 
 
 def main(argv: list[str] | None = None) -> None:

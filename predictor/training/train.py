@@ -175,8 +175,11 @@ def train(cfg: TrainConfig, run_dir: Path, *, resume: bool = False, progress: bo
 
         online_val = load_points(cfg.split, "val")
     model = SocialImplicit(cfg.noise_sigmas, zones=cfg.zones)  # type: ignore[arg-type]
+    recipe = ["train"]  # the steps that made the weights, by name (the meta's "recipe")
     if cfg.init:
         init = torch.load(cfg.init, map_location="cpu", weights_only=True)
+        recipe = [*json.loads(init.get("meta", "{}")).get("recipe", {}).get("steps", []),
+                  "fine-tune"]
         init_cfg = json.loads(init["config"])
         if init_cfg["zones"] != cfg.zones or tuple(init_cfg["noise_sigmas"]) != tuple(
             cfg.noise_sigmas
@@ -262,7 +265,8 @@ def train(cfg: TrainConfig, run_dir: Path, *, resume: bool = False, progress: bo
         }
         if score < best["score"]:
             best = {"score": score, "epoch": epoch + 1}
-            save_weights(model, run_dir / "best.pt", cfg, {"epoch": epoch + 1, **val})
+            save_weights(model, run_dir / "best.pt", cfg,
+                         {"epoch": epoch + 1, **val, "recipe": {"steps": recipe}})
         rec["best_epoch"] = best["epoch"]
         history.append(rec)
         with open(run_dir / "history.jsonl", "a") as f:
@@ -307,6 +311,7 @@ def calibrate_run(
     cal = calibrate_noise(model, load_scenes(cfg.split, "val"), on=cfg.calibrate_on,
                           online_points=pts, factors=factors)
     meta = {**json.loads(ck["meta"]), "noise_calibration": cal}
+    steps = [*meta.get("recipe", {}).get("steps", []), "noise-scale"]
     if observed_noise:
         if pts is None:
             from predictor.evaluation.online import load_points
@@ -315,8 +320,10 @@ def calibrate_run(
         obs = calibrate_observed_noise(model, pts)
         meta["observed_noise"] = obs["observed_noise"]
         meta["observed_noise_calibration"] = obs["rows"]
+        steps.append("observed-noise")
         cal["observed_noise"] = obs["observed_noise"]
         print(f"observed-noise factors (bins 1..8): {obs['observed_noise']}")
+    meta["recipe"] = {"steps": steps}
     save_weights(model, run_dir / "calibrated.pt", cfg, meta)
     (run_dir / "calibration.json").write_text(json.dumps(cal, indent=2))
     if ship:
