@@ -181,10 +181,10 @@ def test_forecaster_comes_from_the_config(tmp_path) -> None:
     import shutil
 
     from crowdenv.envs.forecasts import MemoForecaster
-    from predictor.inference import _weights_dir
+    from predictor.inference import WEIGHTS_DIR
 
     copy = tmp_path / "mine.pt"
-    shutil.copyfile(_weights_dir() / "hotel.pt", copy)
+    shutil.copyfile(WEIGHTS_DIR / "hotel.pt", copy)
     env = gym.make("CrowdNav-ETH-v0", predictor={"weights": str(copy), "memoise": True})
     fc = env.unwrapped.forecaster
     assert isinstance(fc, MemoForecaster) and fc.inner.name == "ours-eth"
