@@ -35,9 +35,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from crowdenv.data.trajectories import ANNOTATION_DT
+from predictor.history import DT
 
-DT = ANNOTATION_DT  # [s] between two steps
 ZONE_EDGES = (0.01, 0.1, 1.2)  # [m/s] upper edges of zones 0, 1, 2 (zone 3 is above 1.2 m/s)
 NOISE_SIGMAS = (0.05, 1.0, 4.0, 8.0)  # zone noise std (paper's zone table)
 NOISE_SIGMAS_ETH = (0.175, 1.5, 4.0, 8.0)  # the ETH split's own sigmas
@@ -197,14 +196,16 @@ class SocialImplicit(nn.Module):
             return self._forward_matmul(obs_rel, mask, noise, zone)
         return self._forward_conv(obs_rel, mask, noise, zone)
 
+    def _sizes(self, obs_rel: torch.Tensor, noise: torch.Tensor) -> tuple:
+        """(scenes B, agents N, samples K, dtype, device, zone count) of a forward call."""
+        b, n = obs_rel.shape[:2]
+        return b, n, noise.shape[1], obs_rel.dtype, obs_rel.device, self.num_zones
+
     def _forward_conv(
         self, obs_rel: torch.Tensor, mask: torch.Tensor, noise: torch.Tensor, zone: torch.Tensor
     ) -> torch.Tensor:
         """Convolution implementation (differentiable; used for training)."""
-        b, n = obs_rel.shape[:2]
-        k = noise.shape[1]
-        dtype, dev = obs_rel.dtype, obs_rel.device
-        z_count = self.num_zones
+        b, n, k, dtype, dev, z_count = self._sizes(obs_rel, noise)
 
         # -- Social-Zones: every zone's agents form their own sub-scenes. All sub-scenes of the
         # batch are laid side by side along one agent axis with an empty (zero) column between
@@ -327,10 +328,7 @@ class SocialImplicit(nn.Module):
         self, obs_rel: torch.Tensor, mask: torch.Tensor, noise: torch.Tensor, zone: torch.Tensor
     ) -> torch.Tensor:
         """Same maths as :meth:`_forward_conv` with two batched matmuls (fast inference)."""
-        b, n = obs_rel.shape[:2]
-        k = noise.shape[1]
-        dtype, dev = obs_rel.dtype, obs_rel.device
-        z_count = self.num_zones
+        b, n, k, dtype, dev, z_count = self._sizes(obs_rel, noise)
         p, t, tp = self.p, self.t_obs, self.t_pred
         f = p * t
         w1, b1, w2, b2 = (m.to(dtype) for m in self.column_matrices())

@@ -9,13 +9,13 @@ import torch
 import torch.nn.functional as F
 
 from predictor.inference import Forecaster, load_official
-from predictor.losses import social_loss
 from predictor.model import (
     SocialImplicit,
     displacements_to_positions,
     noise_sigmas_for,
     zone_of,
 )
+from predictor.training.losses import social_loss
 
 
 def _random_model(zones: str = "paper", seed: int = 0) -> SocialImplicit:
@@ -249,7 +249,7 @@ def test_official_checkpoint_loads_and_unused_cells_are_zero(real_data: None) ->
 def test_load_pretrained_missing_file_is_clear(tmp_path) -> None:
     from predictor.inference import load_pretrained
 
-    with pytest.raises(FileNotFoundError, match="predictor.train"):
+    with pytest.raises(FileNotFoundError, match="rebuild_weights"):
         load_pretrained("eth", path=tmp_path / "nope.pt")
 
 
