@@ -21,24 +21,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from collections.abc import Sequence
 from pathlib import Path
 
-OUTCOMES = ("collision", "success")  # the default outcomes
+from agents.stats import PAIRED_OUTCOMES as OUTCOMES
+from agents.stats import mcnemar_exact
 
-
-def mcnemar_exact(a: Sequence[int], b: Sequence[int]) -> tuple[int, int, float]:
-    """(A-only count, B-only count, two-sided exact p) for paired 0/1 outcomes ``a``, ``b``."""
-    if len(a) != len(b):
-        raise ValueError(f"paired outcomes need equal lengths, got {len(a)} and {len(b)}")
-    only_a = sum(1 for x, y in zip(a, b, strict=True) if x and not y)
-    only_b = sum(1 for x, y in zip(a, b, strict=True) if y and not x)
-    n = only_a + only_b
-    if n == 0:
-        return 0, 0, 1.0
-    tail = sum(math.comb(n, i) for i in range(min(only_a, only_b) + 1)) / 2.0**n
-    return only_a, only_b, min(1.0, 2.0 * tail)
+__all__ = ["OUTCOMES", "compare", "main", "mcnemar_exact"]
 
 
 def outcome_of(row: dict, outcome: str) -> list[int]:

@@ -1,27 +1,15 @@
 """Benchmark table: every policy on N fixed-seed episodes of each scene's evaluation windows.
 
-    python agents/evaluate.py                          # default policies, all scenes, 200 episodes
-    python agents/evaluate.py --scenes eth --episodes 50 --policies goal orca agents/policies/eth_none
+    python agents/evaluate.py                          # the leaderboard: all scenes, 200 episodes
+    python agents/evaluate.py --scenes eth --episodes 50 --policies goal orca \
+        agents/policies/eth_none_seed0
 
-Policies: ``goal`` (straight at the goal), ``orca`` (ORCA, the robot taking full responsibility),
-``stand_still`` (the zero action), ``privileged`` (MPC on everyone's true future from the replay:
-an upper bound), ``mpc:<forecaster>[:<option>][@<setting>=<value>,...]`` (MPC on the
-observation's forecast clouds, with those ``MpcParams`` settings; a setting may be a preset's
-name, e.g. ``mpc:social_implicit@recourse``, the MPC with recourse of docs/planners.md;
-forecaster = an env ``predictor.type``: ``social_implicit`` (optional folder of ``<scene>.pt``
-weights, e.g. an earlier stage's), ``official``, ``constant_velocity`` (optional noise [m/s],
-e.g. ``mpc:constant_velocity:0``), ``static``, ``ground_truth``; or
-``none``: the observed velocities extrapolated; or a diagnostic oracle, ``truth_short`` /
-``truth_full`` / ``truth_once`` / ``truth_few``: Social-Implicit, except that people observed
-for 1-7 frames / all 8 frames / 1 frame / 2-7 frames get their recorded future,
-``predictor.truth_for_observed``; option a weight w in [0, 1], ``predictor.truth_weight``:
-their samples' errors scaled by 1 - w instead), and PPO policy folders (``model.zip`` +
-``config.yml`` holding the observation pipeline it was trained with; a
-training run folder works too: its ``best_model.zip`` is used, with a note on stderr). A
-Social-Implicit PPO folder followed by ``@truth_short`` or ``@truth_full`` (optionally
-``:<weight>``) runs with that oracle in its observation (the policy unchanged: what it would
-gain from better forecasts of those people). By default: both
-baselines on every scene and every folder under ``agents/policies/`` on its own scene.
+Policies are specs of :mod:`agents.specs` (``goal``, ``orca``, ``stand_still``, ``privileged``,
+``mpc:<forecaster>[:<option>][@<setting>=<value>,...]``, a PPO policy folder [``@<oracle>``]).
+By default the leaderboard's rows (:func:`agents.specs.leaderboard_specs`): on every scene
+stand-still, goal seeking, ORCA, the MPC on constant-velocity forecasts, on ours
+(``social_implicit``) and on the true futures (``ground_truth``), the privileged upper bound, then
+the scene's shipped PPO folders under ``agents/policies/`` (without forecasts, then with).
 
 Episode ``i`` uses ``reset(seed=seed + i, options={"window": "eval"})`` for every policy, so all
 policies face the same start times, starts and goals. ``--pedestrians reactive`` evaluates
@@ -41,33 +29,20 @@ import time
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from agents.common import (
-    POLICIES_DIR,
-    RUNS_DIR,
-    env_overrides,
-    load_yaml,
-    parse_planner_set,
-    portable,
-    weights_fingerprint,
-    wrap_pipeline,
+from agents.files import RUNS_DIR, portable
+from agents.specs import (
+    build,
+    folder_spec,
+    is_builtin,
+    leaderboard_specs,
+    mpc_predictor,
+    policy_label,
+    policy_scene,
 )
+from agents.stats import PAIRED_OUTCOMES, PER_EPISODE_KEYS, mcnemar_exact, run_episodes, summarize
 from crowdenv.envs.sampling import WINDOW_PARTS
 from crowdenv.ids import SCENE_ENV_IDS
 
-BASELINES = ("goal", "orca")
-PLANNERS = ("stand_still", "privileged")  # env without forecasts, like the baselines
-#: the benchmark table's rows without --policies (the shipped PPO folders follow)
-DEFAULT_POLICIES = (
-    "stand_still", "goal", "orca", "mpc:social_implicit", "mpc:constant_velocity", "mpc:ground_truth",
-    "mpc:none", "privileged",
-)
-#: diagnostic oracles: Social-Implicit, with the recorded future for people observed this many frames
-TRUTH_FOR_OBSERVED = {"truth_short": tuple(range(1, 8)), "truth_full": (8,), "truth_once": (1,),
-                      "truth_few": tuple(range(2, 8))}
-MPC_FORECASTERS = ("social_implicit", "official", "constant_velocity", "static", "ground_truth", "none",
-                   *TRUTH_FOR_OBSERVED)
 #: the row every other row of a scene is paired with (exact McNemar) in the markdown table
 REFERENCE_SPEC = "mpc:constant_velocity"
 SCENE_IDS = SCENE_ENV_IDS
@@ -78,256 +53,6 @@ FAULT_COLUMNS = (("robot fault", "collision_robot_fault"), ("ped fault", "collis
 SOCIAL_COLUMNS = (("SPL", "spl", 2), ("min TTC [s]", "min_ttc", 2),
                   ("irregularity [rad/m]", "path_irregularity", 2), ("jerk [m/s³]", "jerk", 1),
                   ("space compl.", "space_compliance", 2))
-
-
-def oracle_override(name: str, option: str | None, spec: str) -> dict[str, Any]:
-    """The env ``predictor`` keys of the oracle ``name`` (:data:`TRUTH_FOR_OBSERVED`) with an
-    optional weight ``option`` in [0, 1] (``predictor.truth_weight``; default 1, the truth)."""
-    out: dict[str, Any] = {"truth_for_observed": list(TRUTH_FOR_OBSERVED[name])}
-    if option is not None:
-        try:
-            weight = float(option)
-        except ValueError:
-            raise ValueError(f"policy {spec!r}: {name}'s weight {option!r} is not a number") from None
-        if not 0.0 <= weight <= 1.0:
-            raise ValueError(f"policy {spec!r}: {name}'s weight must be in [0, 1], got {weight:g}")
-        out["truth_weight"] = weight
-    return out
-
-
-def oracle_note(override: dict[str, Any]) -> str:
-    """Label words of an oracle override (:func:`oracle_override`)."""
-    counts = override["truth_for_observed"]
-    frames = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
-    weight = override.get("truth_weight", 1.0)
-    what = "true futures" if weight == 1.0 else f"forecast errors x{1.0 - weight:g}"
-    return f"{what} for people seen {frames} frame{'' if frames == '1' else 's'}"
-
-
-def folder_spec(spec: str) -> tuple[Path, dict[str, Any] | None]:
-    """(folder, oracle override or None) of a PPO spec ``<folder>[@<oracle>[:<weight>]]``, oracle
-    one of :data:`TRUTH_FOR_OBSERVED`; ``ValueError`` for another suffix."""
-    path, sep, tail = spec.partition("@")
-    if not sep:
-        return Path(path), None
-    name, colon, option = tail.partition(":")
-    if name not in TRUTH_FOR_OBSERVED:
-        raise ValueError(f"policy {spec!r}: after '@' a PPO folder takes one of "
-                         f"{tuple(TRUTH_FOR_OBSERVED)}[:<weight>], got {tail!r}")
-    return Path(path), oracle_override(name, option if colon else None, spec)
-
-
-def is_builtin(spec: str) -> bool:
-    """A baseline or planner spec (not a PPO folder)."""
-    return spec in BASELINES or spec in PLANNERS or spec.startswith("mpc:")
-
-
-def mpc_settings(spec: str) -> dict[str, Any]:
-    """The planner settings of an ``mpc:...@key=value,key=value`` spec (values read as YAML, a
-    list in brackets: ``second_speeds=[0.5,1.0]``; checked by :func:`agents.planners.mpc_params`);
-    ``{}`` without ``@``."""
-    _, sep, tail = spec.partition("@")
-    if not sep:
-        return {}
-    try:
-        items = _split_settings(tail)
-    except ValueError as err:
-        raise ValueError(f"policy {spec!r}: {err}") from None
-    return parse_planner_set(items, f"policy {spec!r}")
-
-
-def _split_settings(tail: str) -> list[str]:
-    """``"a=1,b=[2,3]"`` -> ``["a=1", "b=[2,3]"]``: the commas outside brackets separate;
-    unbalanced brackets are an error."""
-    items, depth, start = [], 0, 0
-    for i, ch in enumerate(tail):
-        depth += (ch == "[") - (ch == "]")
-        if depth < 0:
-            break
-        if ch == "," and depth == 0:
-            items.append(tail[start:i])
-            start = i + 1
-    if depth != 0:
-        raise ValueError(f"unbalanced brackets in the settings {tail!r}")
-    return [*items, tail[start:]]
-
-
-def mpc_predictor(spec: str, scene: str | None = None) -> dict[str, Any]:
-    """The env ``predictor`` override of an ``mpc:<forecaster>[:<option>][@<settings>]`` spec: the
-    option is the noise std [m/s] of ``constant_velocity``, or for ``social_implicit`` a folder of
-    weights files ``<scene>.pt`` used instead of the shipped ones (e.g. an earlier stage's;
-    resolved when ``scene`` is given); the settings (:func:`mpc_settings`) are the planner's."""
-    mpc_settings(spec)
-    parts = spec.partition("@")[0].split(":")
-    if parts[0] != "mpc" or len(parts) not in (2, 3) or parts[1] not in MPC_FORECASTERS:
-        raise ValueError(f"policy {spec!r}: expected mpc:<forecaster>[:<noise_std>|:<weights folder>] "
-                         f"with forecaster one of {MPC_FORECASTERS}")
-    if parts[1] in TRUTH_FOR_OBSERVED:
-        return {"type": "social_implicit",
-                **oracle_override(parts[1], parts[2] if len(parts) == 3 else None, spec)}
-    override: dict[str, Any] = {"type": parts[1]}
-    if len(parts) == 3 and parts[1] == "social_implicit":
-        folder = Path(parts[2])
-        if not folder.is_dir():
-            raise ValueError(f"policy {spec!r}: weights folder {folder} does not exist")
-        if scene is not None:
-            weights = folder / f"{scene}.pt"
-            if not weights.is_file():
-                raise ValueError(f"policy {spec!r}: no weights file {weights} for scene {scene!r}")
-            override["weights"] = str(weights)
-    elif len(parts) == 3:
-        if parts[1] != "constant_velocity":
-            raise ValueError(f"policy {spec!r}: a noise level applies to constant_velocity only "
-                             "(a weights folder to social_implicit)")
-        try:
-            override["noise_std"] = float(parts[2])
-        except ValueError:
-            raise ValueError(f"policy {spec!r}: noise_std {parts[2]!r} is not a number") from None
-    if parts[1] in ("ground_truth", "static"):
-        override["num_samples"] = 1  # deterministic: one sample carries everything
-    return override
-
-
-def policy_folders(root: Path = POLICIES_DIR) -> list[Path]:
-    """Shipped PPO policy folders (each with ``config.yml`` and ``model.zip``), sorted."""
-    if not root.is_dir():
-        return []
-    return sorted(p for p in root.iterdir() if (p / "config.yml").is_file() and (p / "model.zip").is_file())
-
-
-def _folder_model(folder: Path) -> Path:
-    for name in ("model.zip", "best_model.zip", "final_model.zip"):
-        if (folder / name).is_file():
-            return folder / name
-    raise FileNotFoundError(f"{folder}: no model.zip, best_model.zip or final_model.zip")
-
-
-def policy_label(spec: str) -> str:
-    """Row label of a policy spec."""
-    if spec == "goal":
-        return "goal-seeking"
-    if spec == "orca":
-        return "ORCA"
-    if spec == "stand_still":
-        return "stand-still"
-    if spec == "privileged":
-        return "privileged (upper bound)"
-    if spec.startswith("mpc:"):
-        from agents.planners.mpc import PRESETS
-
-        p, option = mpc_predictor(spec), spec.partition("@")[0].split(":")[2:]
-        extra = (f", {oracle_note(p)}" if "truth_for_observed" in p
-                 else f", noise {p['noise_std']:g} m/s" if "noise_std" in p
-                 else f", weights {option[0]}" if option else "")
-        for item in _split_settings(spec.partition("@")[2]) if "@" in spec else []:
-            key, _, value = item.partition("=")
-            extra += f", {item}" if item in PRESETS else f", {key} {yaml.safe_load(value)}"
-        return f"MPC ({p['type']}{extra})"
-    from agents.train_ppo import load_hyperparams
-
-    folder, oracle = folder_spec(spec)
-    cfg = load_yaml(folder / "config.yml")
-    label = f"PPO ({cfg['pipeline']['predictor']['type']}, seed {cfg['seed']}"
-    if cfg["pipeline"].get("residual"):
-        label += ", residual"
-    if cfg["pipeline"].get("actions", "continuous") != "continuous":
-        label += f", {cfg['pipeline']['actions']} actions"
-    if cfg["pipeline"].get("planner_costs"):
-        label += " scored by the MPC's terms"
-    label += "".join(f", {k} {v}" for k, v in (cfg["pipeline"].get("planner") or {}).items())
-    if cfg.get("hard_starts"):
-        label += f", hard starts {cfg['hard_starts']['share']:g}"  # agents/hard_starts.py
-    if cfg.get("pretrain") or cfg.get("init_from"):
-        label += ", BC"  # warm-started by behaviour cloning (agents/imitation.py)
-        expert = (cfg.get("pretrain") or {}).get("expert", "mpc")
-        if expert != "mpc":  # the default teacher goes unnamed (the labels of earlier rows)
-            label += f" of {expert}"
-    if int(cfg["timesteps"]) != int(load_hyperparams(cfg["env_id"])["n_timesteps"]):
-        label += f", {int(cfg['timesteps']) // 1000}k steps"  # not the default budget
-    if (cfg.get("shipped") or {}).get("note"):
-        label += f", {cfg['shipped']['note']}"  # ship.py --note
-    if oracle is not None:
-        label += f"; {oracle_note(oracle)}"
-    return label + ")"
-
-
-def policy_scene(spec: str) -> str | None:
-    """The scene a PPO folder was trained on (``None`` for baselines: any scene)."""
-    if is_builtin(spec):
-        return None
-    return str(load_yaml(folder_spec(spec)[0] / "config.yml")["scene"])
-
-
-def build(spec: str, scene: str, rerun: Any = None, pedestrians: str = "replay",
-          arrivals: dict[str, float] | None = None) -> tuple[Any, Any]:
-    """(env, policy) for a spec on ``scene``; ``rerun``: a callable wrapping the raw env;
-    ``pedestrians``: ``replay`` or ``reactive`` (the scenario's ``pedestrians.model``);
-    ``arrivals``: overrides of the scenario's ``arrivals`` options."""
-    scenario = {"pedestrians": {"model": pedestrians}, "arrivals": dict(arrivals or {})}
-    import gymnasium as gym
-
-    import crowdenv  # noqa: F401
-
-    env_id = SCENE_IDS[scene]
-    if spec in BASELINES:
-        env = gym.make(env_id, predictor="none", **scenario)
-        if rerun is not None:
-            env = rerun(env)
-        if spec == "goal":
-            from crowdenv.baselines import GoalSeekingPolicy
-
-            return env, GoalSeekingPolicy(env.unwrapped.cfg)
-        from agents.baselines import OrcaPolicy
-
-        return env, OrcaPolicy(env.unwrapped.cfg)
-    if spec in PLANNERS or spec.startswith("mpc:"):
-        from agents.planners import MpcPolicy, PrivilegedPolicy, StandStillPolicy, mpc_params
-
-        predictor = mpc_predictor(spec, scene) if spec.startswith("mpc:") else {"type": "none"}
-        env = gym.make(env_id, config={"predictor": predictor}, **scenario)
-        if rerun is not None:
-            env = rerun(env)
-        if spec == "stand_still":
-            return env, StandStillPolicy()
-        if spec == "privileged":
-            return env, PrivilegedPolicy(env)
-        source = "velocity" if predictor["type"] == "none" else "samples"
-        params = mpc_params(mpc_settings(spec))
-        return env, MpcPolicy(env.unwrapped.cfg, params, source=source)
-    from stable_baselines3 import PPO
-
-    folder, oracle = folder_spec(spec)
-    cfg = load_yaml(folder / "config.yml")
-    if cfg["scene"] != scene:
-        raise ValueError(f"{folder}: trained on {cfg['scene']!r}, not {scene!r}")
-    pipeline = cfg["pipeline"]
-    if oracle is not None and pipeline["predictor"]["type"] != "social_implicit":
-        raise ValueError(f"policy {spec!r}: the oracle needs a social_implicit policy, this one "
-                         f"observes {pipeline['predictor']['type']!r}")
-    bundled = folder / "forecaster.pt"
-    trained_with = cfg.get("forecaster_weights")
-    now = weights_fingerprint(pipeline["predictor"]["type"], scene)
-    if not bundled.is_file() and trained_with and now and trained_with.get("sha256") != now.get("sha256"):
-        print(f"warning: {folder} was trained with {trained_with['path']} sha256 "
-              f"{str(trained_with.get('sha256'))[:12]}, the env now loads {str(now.get('sha256'))[:12]}",
-              file=sys.stderr)
-    weights = bundled if bundled.is_file() else None  # the forecaster this policy was trained with
-    config = env_overrides(pipeline, forecaster_path=weights)
-    if oracle is not None:
-        config["predictor"].update(oracle)
-    env = gym.make(env_id, config=config, **scenario)
-    if rerun is not None:
-        env = rerun(env)
-    env = wrap_pipeline(env, pipeline)
-    checkpoint = _folder_model(folder)
-    if checkpoint.name == "best_model.zip":  # a run folder: say which checkpoint the row is
-        print(f"note: {folder}: evaluating best_model.zip, the checkpoint chosen by the training-time "
-              "evaluations on the evaluation windows; ship.py --which final gives the final one",
-              file=sys.stderr)
-    model = PPO.load(checkpoint, device="cpu")
-    if model.observation_space != env.observation_space:
-        raise ValueError(f"{folder}: the model's observation space differs from its pipeline's")
-    return env, model
 
 
 def evaluate(
@@ -375,8 +100,6 @@ def episode_results(spec: str, scene: str, seeds: Any, wrap: Any = None, pedestr
     ``window`` start-time windows, default the evaluation ones), in a freshly built env
     (:func:`evaluate_on_ray` runs chunks of seeds through this); ``pedestrians`` and
     ``arrivals``: as in :func:`build`."""
-    from agents.metrics import run_episodes
-
     env, policy = build(spec, scene, wrap, pedestrians, arrivals)
     try:
         return run_episodes(env, policy, seeds, window=window)
@@ -387,8 +110,6 @@ def episode_results(spec: str, scene: str, seeds: Any, wrap: Any = None, pedestr
 def make_row(scene: str, spec: str, label: str, results: list[dict[str, Any]], wall: float,
              pedestrians: str = "replay", window: str = "eval") -> dict[str, Any]:
     """The table row of one (scene, policy) from its episodes' metrics (``wall``: [s])."""
-    from agents.metrics import PER_EPISODE_KEYS, summarize
-
     row = {"scene": scene, "policy": label, "spec": spec, "pedestrians": pedestrians, "window": window,
            **summarize(results), "wall_s": wall}
     row["extra_pred_keys"] = sorted({k for r in results for k in r if k.startswith("pred_")})
@@ -455,8 +176,6 @@ def _rate(row: dict[str, Any], key: str) -> str:
 def paired_p(rows: list[dict[str, Any]], reference: str = REFERENCE_SPEC) -> dict[int, dict[str, float]]:
     """Exact McNemar p of every row against the ``reference`` spec's row of its scene (same
     episodes), for collision and success; rows of scenes without the reference are left out."""
-    from agents.compare import OUTCOMES, mcnemar_exact
-
     ref = {r["scene"]: r for r in rows if r["spec"] == reference and "per_episode" in r}
     out: dict[int, dict[str, float]] = {}
     for i, r in enumerate(rows):
@@ -465,7 +184,7 @@ def paired_p(rows: list[dict[str, Any]], reference: str = REFERENCE_SPEC) -> dic
             continue
         if len(base["per_episode"]["collision"]) != len(r["per_episode"]["collision"]):
             continue
-        out[i] = {k: mcnemar_exact(r["per_episode"][k], base["per_episode"][k])[2] for k in OUTCOMES}
+        out[i] = {k: mcnemar_exact(r["per_episode"][k], base["per_episode"][k])[2] for k in PAIRED_OUTCOMES}
     return out
 
 
@@ -528,8 +247,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--policies", nargs="+", default=None,
                     help="goal, orca, stand_still, privileged, mpc:<forecaster>[:<noise>|:<weights "
                          "folder>][@<setting>=<value>,...] (MpcParams) and/or PPO "
-                         "folders (default: the planners and baselines of DEFAULT_POLICIES, then "
-                         "agents/policies/*)")
+                         "folders (agents/specs.py; default: the leaderboard's rows)")
     ap.add_argument("--scenes", nargs="+", choices=sorted(SCENE_IDS), default=list(SCENE_IDS))
     ap.add_argument("--episodes", type=int, default=200, help="episodes per policy and scene")
     ap.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
@@ -560,7 +278,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     import torch
 
     torch.set_num_threads(1)
-    specs = args.policies or [*DEFAULT_POLICIES, *(str(p) for p in policy_folders())]
+    specs = args.policies or leaderboard_specs()
     for spec in specs:
         if spec.startswith("mpc:"):
             try:

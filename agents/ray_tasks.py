@@ -174,7 +174,7 @@ def trial_task(num_cpus: int) -> Any:
 
 @ray.remote(max_retries=0)
 def run_trial(board: Any, key: str, folder: str) -> dict[str, Any]:
-    """Train and evaluate the trial in ``folder`` (``python -m agents.trial folder``, a
+    """Train and evaluate the trial in ``folder`` (``python -m agents.tools.trial folder``, a
     subprocess so that a crash stays in the trial; its output goes to ``folder/trial.log``)."""
     board.start.remote(key)
     path = Path(folder)
@@ -183,7 +183,7 @@ def run_trial(board: Any, key: str, folder: str) -> dict[str, Any]:
                 f"{ray.util.get_node_ip_address()}: put the sweep folder on storage every node mounts"}
     start = time.perf_counter()
     with open(path / "trial.log", "w", encoding="utf-8") as log:
-        proc = subprocess.run([sys.executable, "-m", "agents.trial", "."], cwd=path, stdout=log,
+        proc = subprocess.run([sys.executable, "-m", "agents.tools.trial", "."], cwd=path, stdout=log,
                               stderr=subprocess.STDOUT, check=False)
     wall = time.perf_counter() - start
     if proc.returncode != 0 or not (path / "result.json").is_file():

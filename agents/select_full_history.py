@@ -35,7 +35,7 @@ import argparse
 import shutil
 from pathlib import Path
 
-from agents.trial import write_json_atomic
+from agents.tools.trial import write_json_atomic
 from predictor.full_spread import FULL_HISTORY_SELECTION_KEY
 
 ANCHORS = (0.0, 0.5, 1.0)  #: recentring weights toward the constant-velocity path, bin 8
@@ -79,9 +79,9 @@ def choose(rows: list[dict], incumbent: tuple[float, float, float],
 
 def main(argv: list[str] | None = None) -> dict:
     from agents.evaluate import SCENE_IDS
-    from agents.metrics import summarize
     from agents.planners import MpcParams
-    from agents.tune_mpc import outcomes
+    from agents.stats import summarize
+    from agents.tools.tune_mpc import outcomes
     from predictor.full_spread import (
         full_history_rows,
         full_history_setting,

@@ -31,38 +31,33 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
 
-from agents.common import (
+from agents.files import (
     HYPERPARAMS_DIR,
-    PREDICTORS,
     RUNS_DIR,
-    env_factory,
     load_yaml,
-    make_env,
-    parse_dotted_set,
-    parse_planner_set,
-    pipeline_for,
     portable,
     resolve_portable,
     save_yaml,
-    scene_of,
     shipped_weights,
     weights_fingerprint,
 )
-from agents.fan_actions import ACTION_MODES
-from agents.hard_starts import load_hard_seeds
-from agents.imitation import EXPERTS, PretrainConfig
-from agents.scored_fan import init_weights_for_planner
-from agents.split_vec_env import AUTO_LOCAL_MAX_CPUS, VEC_ENV_KINDS, build_vec_env, vec_env_kind
+from agents.ppo.candidate_actions import ACTION_MODES
+from agents.ppo.imitation import EXPERTS, PretrainConfig
+from agents.ppo.pipeline import PREDICTORS, env_factory, make_env, pipeline_for, scene_of
+from agents.ppo.planner_scored import init_weights_for_planner
+from agents.ppo.split_vec_env import AUTO_LOCAL_MAX_CPUS, VEC_ENV_KINDS, build_vec_env, vec_env_kind
+from agents.settings import merge, merge_settings, parse_settings
+from agents.specs import planner_settings
 from crowdenv.envs.config import SOCIAL_IMPLICIT_TYPES
 
 HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
 EVAL_SEED = 1_000_000  # evaluation-callback episode seeds (disjoint from evaluate.py's 0..N-1)
 # keys of the hyperparameter file that are not PPO constructor arguments
 RUN_KEYS = ("n_timesteps", "n_envs", "policy", "eval_freq", "n_eval_episodes", "pretrain", "critic_warmup",
-            "residual", "residual_log_std", "actions", "planner_costs", "scored_fan")
+            "actions", "planner_costs", "planner_scored")
 #: ``policy_kwargs.features_extractor`` names -> SB3 features extractor classes
-FEATURES_EXTRACTORS = {"pedestrian_encoder": "agents.encoder:PedestrianEncoder", "flatten": None}
-SCORED_POLICY = "agents.scored_fan:PlannerScoredFanPolicy"  #: the policy class of ``planner_costs``
+FEATURES_EXTRACTORS = {"pedestrian_encoder": "agents.ppo.encoder:PedestrianEncoder", "flatten": None}
+SCORED_POLICY = "agents.ppo.planner_scored:PlannerScoredPolicy"  #: the policy class of ``planner_costs``
 
 
 def _import(target: str) -> Any:
@@ -74,38 +69,17 @@ def _import(target: str) -> Any:
 
 
 def load_hyperparams(env_id: str, path: Path = HYPERPARAMS) -> dict[str, Any]:
-    """``default`` with the env id's entry merged on top (one level deep for dicts)."""
+    """``default`` with the env id's entry deep-merged on top."""
     table = load_yaml(path)
     if not isinstance(table, dict) or "default" not in table:
         raise ValueError(f"{path}: expected a mapping with a 'default' entry")
-    params = dict(table["default"])
-    for key, value in (table.get(env_id.split(":")[-1]) or {}).items():
-        if isinstance(value, dict) and isinstance(params.get(key), dict):
-            params[key] = {**params[key], **value}
-        else:
-            params[key] = value
-    return params
+    return merge(table["default"], table.get(env_id.split(":")[-1]) or {}, strict=False)
 
 
 def override_hyperparams(hp: dict[str, Any], items: list[str] | None) -> dict[str, Any]:
-    """``hp`` with ``--hp-set`` items (``learning_rate=lin_1.0e-4``, ``scored_fan.weight_scale=60``;
+    """``hp`` with ``--hp-set`` items (``learning_rate=lin_1.0e-4``, ``planner_scored.weight_scale=60``;
     values read as YAML) merged on top; an error names a key that ``hp`` does not have."""
-
-    def merge(base: dict[str, Any], new: dict[str, Any], prefix: str) -> dict[str, Any]:
-        out = dict(base)
-        for key, value in new.items():
-            name = prefix + key
-            if key not in out:
-                raise ValueError(f"--hp-set: unknown hyperparameter {name!r} (known: {sorted(out)})")
-            if isinstance(value, dict):
-                if not isinstance(out[key], dict):
-                    raise ValueError(f"--hp-set: hyperparameter {name!r} is not a mapping")
-                out[key] = merge(out[key], value, name + ".")
-            else:
-                out[key] = value
-        return out
-
-    return merge(hp, parse_dotted_set(items, "--hp-set"), "")
+    return merge_settings(hp, parse_settings(items, "--hp-set"), "--hp-set")
 
 
 def linear_schedule(initial: float) -> Callable[[float], float]:
@@ -229,7 +203,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     ap.add_argument(
         "--pretrain", choices=("auto", "bc", "none"), default="auto",
-        help="warm start before PPO: 'bc' (behaviour cloning with DAgger rounds, agents/imitation.py), "
+        help="warm start before PPO: 'bc' (behaviour cloning with DAgger rounds, agents/ppo/imitation.py), "
         "'none', or 'auto' (ppo.yml's pretrain.method)",
     )
     ap.add_argument("--expert", choices=EXPERTS, default=None,
@@ -239,29 +213,21 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="env steps per DAgger round, all envs together (default: ppo.yml)")
     ap.add_argument("--critic-warmup", type=int, default=None,
                     help="PPO rollouts with the actor frozen after the warm start (default: ppo.yml)")
-    ap.add_argument("--residual", choices=("auto", "on", "off"), default="auto",
-                    help="the policy corrects the MPC's action (agents/residual.py); "
-                    "auto: ppo.yml's residual")
     ap.add_argument("--actions", choices=("auto", *ACTION_MODES), default="auto",
-                    help="'continuous' velocities, or 'fan': one of the MPC's candidate velocities "
-                    "(agents/fan_actions.py; cloned by classification); auto: ppo.yml's actions")
+                    help="'continuous' velocities, or 'candidates': one of the MPC's candidate velocities "
+                    "(agents/ppo/candidate_actions.py; cloned by classification); auto: ppo.yml's actions")
     ap.add_argument("--planner-costs", choices=("auto", "on", "off"), default="auto",
-                    help="with fan actions: the observation holds the MPC's terms for every candidate "
-                    "(agents/planner_costs.py) and the policy scores the candidates from them, starting "
-                    "as the MPC (agents/scored_fan.py), so --pretrain auto means none; auto: ppo.yml's "
-                    "planner_costs")
+                    help="with candidate actions: the observation holds the MPC's terms for every "
+                    "candidate (agents/ppo/planner_features.py) and the policy scores the candidates "
+                    "from them, starting as the MPC (agents/ppo/planner_scored.py), so --pretrain auto "
+                    "means none; auto: ppo.yml's planner_costs")
     ap.add_argument("--init-from", type=Path, default=None,
                     help="start from this model's policy (e.g. another run's pretrained_model.zip) "
                     "instead of a warm start")
     ap.add_argument("--planner-set", action="append", default=None, metavar="KEY=VALUE",
-                    help="a setting of the MPC inside the pipeline (residual or planner costs), "
-                    "repeatable, e.g. safety_margin=0.2 (agents.planners.MpcParams; the fan is fixed); "
+                    help="a setting of the MPC inside the pipeline (planner features), repeatable, "
+                    "e.g. safety_margin=0.2 (agents.planners.MpcParams; the candidates are fixed); "
                     "stored in the run's pipeline")
-    ap.add_argument("--hard-starts", type=Path, default=None,
-                    help="JSON of training-window seeds (agents/hard_starts.py): a share of the "
-                    "training resets restarts one of these episodes")
-    ap.add_argument("--hard-share", type=float, default=0.5,
-                    help="with --hard-starts: the share of training resets that do")
     ap.add_argument("--env-set", action="append", default=None, metavar="KEY=VALUE",
                     help="scenario override for the training envs, repeatable "
                     "(e.g. reward.collision=-1.0); evaluation uses the scenario as it is")
@@ -295,7 +261,7 @@ def main(argv: list[str] | None = None) -> Path:
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from agents.callbacks import EvalOnWindows
+    from agents.ppo.callbacks import EvalOnWindows
 
     env_id = args.env.split(":")[-1]
     scene_of(env_id)
@@ -313,12 +279,11 @@ def main(argv: list[str] | None = None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     log = Tee(out / "train_log")
 
-    residual = args.residual == "on" or (args.residual == "auto" and bool(hp.get("residual", False)))
     actions = str(hp.get("actions", "continuous")) if args.actions == "auto" else args.actions
     planner_costs = args.planner_costs == "on" or (
         args.planner_costs == "auto" and bool(hp.get("planner_costs", False)))
-    pipeline = pipeline_for(args.predictor, residual=residual, actions=actions, planner_costs=planner_costs,
-                            planner=parse_planner_set(args.planner_set))
+    pipeline = pipeline_for(args.predictor, actions=actions, planner_costs=planner_costs,
+                            planner=planner_settings(args.planner_set))
     memo = args.memo_forecasts == "on" or (
         args.memo_forecasts == "auto" and args.predictor in SOCIAL_IMPLICIT_TYPES
     )
@@ -329,12 +294,9 @@ def main(argv: list[str] | None = None) -> Path:
     # a planner-scored policy starts as its planner: no warm start unless asked for (--pretrain bc)
     skip_pretrain = args.init_from is not None or (planner_costs and args.pretrain == "auto")
     pretrain_cfg = None if skip_pretrain else pretrain_config(hp, args)
-    env_set = parse_dotted_set(args.env_set)
-    hard_seeds = load_hard_seeds(args.hard_starts) if args.hard_starts is not None else None
-    if not 0.0 <= args.hard_share <= 1.0:
-        raise SystemExit(f"--hard-share must be in [0, 1], got {args.hard_share}")
-    # residual and planner-scored policies start as the planner: warm without a warm start
-    warm = pretrain_cfg is not None or args.init_from is not None or residual or planner_costs
+    env_set = parse_settings(args.env_set, "--env-set")
+    # planner-scored policies start as the planner: warm without a warm start
+    warm = pretrain_cfg is not None or args.init_from is not None or planner_costs
     critic_warmup = int(args.critic_warmup if args.critic_warmup is not None
                         else hp.get("critic_warmup", 0)) if warm else 0
     config = {
@@ -350,7 +312,7 @@ def main(argv: list[str] | None = None) -> Path:
         "eval_seed": EVAL_SEED,
         "policy": SCORED_POLICY if planner_costs else hp["policy"],
         "hyperparams": ppo_kwargs,
-        "scored_fan": scored_fan_settings(hp, pipeline) if planner_costs else None,
+        "planner_scored": planner_scored_settings(hp, pipeline) if planner_costs else None,
         "pretrain": dataclasses.asdict(pretrain_cfg) if pretrain_cfg else None,
         # the clouds an mpc expert of a policy without forecasts planned on (expert_pipeline)
         "expert_forecaster_weights": (
@@ -360,8 +322,6 @@ def main(argv: list[str] | None = None) -> Path:
         "critic_warmup": critic_warmup,
         "init_from": portable(args.init_from) if args.init_from is not None else None,
         "env_set": env_set,
-        "hard_starts": ({"from": portable(args.hard_starts), "share": args.hard_share, "seeds": hard_seeds}
-                        if hard_seeds else None),
         "pipeline": pipeline,
         "memo_forecasts": memo,
         "forecaster_weights": weights_fingerprint(args.predictor, scene_of(env_id)),
@@ -383,16 +343,15 @@ def main(argv: list[str] | None = None) -> Path:
         save_yaml(config, out / "config.yml")
 
     set_random_seed(args.seed)
-    hard = (hard_seeds, args.hard_share) if hard_seeds else None
-    fns = [env_factory(f"crowdenv:{env_id}", pipeline, "train", memo, bundled, env_set, hard)
+    fns = [env_factory(f"crowdenv:{env_id}", pipeline, "train", memo, bundled, env_set)
            for _ in range(n_envs)]
     vec = build_vec_env(fns, args.vec_env)
     vec = VecMonitor(vec)
     policy: Any = hp["policy"]
     ppo_args = ppo_arguments(hp)
-    if planner_costs:  # the scored policy class and its head's settings (agents/scored_fan.py)
+    if planner_costs:  # the scored policy class and its head's settings (agents/ppo/planner_scored.py)
         policy = _import(SCORED_POLICY)
-        ppo_args["policy_kwargs"].update(config["scored_fan"])
+        ppo_args["policy_kwargs"].update(config["planner_scored"])
     model = PPO(policy, vec, seed=args.seed, verbose=0, device="cpu", **ppo_args)
     rerun_path = out / "curves.rrd" if args.rerun else None
     callback = EvalOnWindows(
@@ -406,7 +365,7 @@ def main(argv: list[str] | None = None) -> Path:
     )
     pretrain_s = 0.0
     if pretrain_cfg is not None:
-        from agents.imitation import labelled_env_factory, pretrain
+        from agents.ppo.imitation import labelled_env_factory, pretrain
 
         log(f"warm start: behaviour cloning of the {pretrain_cfg.expert} expert, "
             f"{pretrain_cfg.rounds} DAgger rounds of {pretrain_cfg.steps_per_round} env steps")
@@ -423,9 +382,6 @@ def main(argv: list[str] | None = None) -> Path:
     if args.init_from is not None:
         model.set_parameters(str(args.init_from), exact_match=True, device="cpu")
         log(f"policy initialised from {args.init_from}")
-    elif residual and pretrain_cfg is None:
-        with torch.no_grad():
-            model.policy.log_std.fill_(float(hp.get("residual_log_std", -1.5)))
     if warm:
         callback.init_callback(model)
         callback.evaluate_now(0)
@@ -434,7 +390,7 @@ def main(argv: list[str] | None = None) -> Path:
         f"with {n_envs} envs ({config['vec_env']} vector env) -> {out}")
     callbacks: list[Any] = [callback]
     if critic_warmup:
-        from agents.callbacks import FreezeActor
+        from agents.ppo.callbacks import FreezeActor
 
         callbacks.append(FreezeActor(critic_warmup, log))
     start = time.perf_counter()
@@ -459,16 +415,16 @@ def main(argv: list[str] | None = None) -> Path:
         "best": callback.best,
     }
     save_yaml(config, out / "config.yml")
-    from agents.curves import plot_run
+    from agents.ppo.curves import plot_run
 
     plot_run(out, f"{env_id}, predictor {args.predictor}, seed {args.seed}")
     return out
 
 
-def scored_fan_settings(hp: dict[str, Any], pipeline: dict[str, Any]) -> dict[str, Any]:
-    """The planner-scored head's settings: ``ppo.yml``'s ``scored_fan`` entry, with its initial
+def planner_scored_settings(hp: dict[str, Any], pipeline: dict[str, Any]) -> dict[str, Any]:
+    """The planner-scored head's settings: ``ppo.yml``'s ``planner_scored`` entry, with its initial
     weights matched to the pipeline's planner settings (a ``risk_weight`` rescales the risk's)."""
-    settings = dict(hp.get("scored_fan") or {})
+    settings = dict(hp.get("planner_scored") or {})
     if pipeline.get("planner"):
         settings["init_weights"] = init_weights_for_planner(settings.get("init_weights"), pipeline["planner"])
     return settings

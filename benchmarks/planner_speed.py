@@ -20,9 +20,9 @@ import time
 import _single_core  # noqa: F401  (must come first)
 import numpy as np
 
+from agents.baselines import GoalSeekingPolicy
 from agents.planners.collision import first_contact_numpy
 from agents.planners.mpc import PRESETS, MpcParams, MpcPlanner, MpcPolicy
-from crowdenv.baselines import GoalSeekingPolicy
 from crowdenv.envs.config import load_scenario
 
 

@@ -4,7 +4,7 @@
 
 The grid: ETH x {social_implicit, none} x seeds {0, 1}, ``--timesteps`` env steps per trial (one
 env process each), every trial evaluated on the 200 benchmark episodes, plus the two baselines.
-Reference (same run): the same trials as ``python -m agents.trial`` subprocesses one at a time and
+Reference (same run): the same trials as ``python -m agents.tools.trial`` subprocesses one at a time and
 the baselines in this process. Then ``python agents/sweep.py`` with a local Ray of ``--num-cpus``
 CPUs (Ray's start included). Prints both times, the ratio, the load (``os.getloadavg``) and
 whether the two aggregated tables are identical (training is deterministic for a seed).
@@ -20,12 +20,12 @@ import sys
 import time
 from pathlib import Path
 
-from agents.common import save_yaml
 from agents.evaluate import episode_results
-from agents.sweep import parse_args, prepare, resolve_grid
-from agents.sweep_grid import baseline_specs, trial_specs
-from agents.sweep_report import report
-from agents.trial import RESULT, write_json_atomic
+from agents.files import save_yaml
+from agents.tools.sweep import parse_args, prepare, resolve_grid
+from agents.tools.sweep_grid import baseline_specs, trial_specs
+from agents.tools.sweep_report import report
+from agents.tools.trial import RESULT, write_json_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -47,7 +47,7 @@ def serial(argv: list[str], out: Path) -> float:
         folder = out / "trials" / spec["name"]
         prepare(folder, spec)
         with open(folder / "trial.log", "w", encoding="utf-8") as log:
-            subprocess.run([sys.executable, "-m", "agents.trial", "."], cwd=folder, stdout=log,
+            subprocess.run([sys.executable, "-m", "agents.tools.trial", "."], cwd=folder, stdout=log,
                            stderr=subprocess.STDOUT, check=True)
     for spec in baseline_specs(grid):
         folder = out / "baselines" / spec["name"]

@@ -35,8 +35,8 @@ def _time_kind(kind: str, env_id: str, n_envs: int, warmup: int, steps: int, pol
     from stable_baselines3 import PPO
     from stable_baselines3.common.utils import obs_as_tensor
 
-    from agents.common import env_factory, pipeline_for
-    from agents.split_vec_env import build_vec_env
+    from agents.ppo.pipeline import env_factory, pipeline_for
+    from agents.ppo.split_vec_env import build_vec_env
     from agents.train_ppo import HYPERPARAMS, load_hyperparams, ppo_arguments
 
     hp = load_hyperparams(env_id, HYPERPARAMS)
@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--no-policy", action="store_true", help="random actions: the vector env alone")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
-    from agents.split_vec_env import VEC_ENV_KINDS, vec_env_kind
+    from agents.ppo.split_vec_env import VEC_ENV_KINDS, vec_env_kind
 
     rates: dict[str, list[float]] = {kind: [] for kind in VEC_ENV_KINDS}
     sums: set[str] = set()

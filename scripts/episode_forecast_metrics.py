@@ -14,7 +14,7 @@ import gymnasium as gym
 
 import crowdenv  # noqa: F401  (registers the envs)
 from agents.baselines import OrcaPolicy
-from agents.metrics import run_episodes, summarize
+from agents.stats import run_episodes, summarize
 from crowdenv.ids import SCENE_ENV_IDS
 
 KEYS = ("success", "pred_amd", "pred_amv", "pred_ade", "pred_fde")

@@ -16,9 +16,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 from agents.baselines.orca import OrcaParams, OrcaPolicy, orca_line  # noqa: E402
-from agents.common import BASE_KEYS, FORECAST_KEYS, make_env, pipeline_for  # noqa: E402
-from agents.metrics import summarize, wilson_interval  # noqa: E402
-from agents.split_vec_env import vec_env_kind  # noqa: E402
+from agents.ppo.pipeline import BASE_KEYS, FORECAST_KEYS, make_env, pipeline_for  # noqa: E402
+from agents.ppo.split_vec_env import vec_env_kind  # noqa: E402
+from agents.stats import summarize, wilson_interval  # noqa: E402
 
 POLICIES = ROOT / "agents" / "policies"
 
@@ -257,7 +257,7 @@ def test_train_ppo_on_the_official_checkpoint_copies_no_data(tmp_path: Path) -> 
     never shipped); a weights file for it is refused."""
     import yaml
 
-    from agents.evaluate import policy_label
+    from agents.specs import policy_label
 
     out = tmp_path / "run"
     base = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "256", "--n-envs", "1",
@@ -310,7 +310,7 @@ def test_training_is_bit_reproducible_on_one_machine(tmp_path: Path) -> None:
 
 
 def _specs() -> list[str]:
-    from agents.evaluate import policy_folders
+    from agents.specs import policy_folders
 
     return ["goal", "orca", *(str(p) for p in policy_folders() if p.name.startswith("eth_"))]
 
@@ -332,8 +332,8 @@ def test_shipped_policies_exist_for_eth_with_and_without_forecasts() -> None:
 @pytest.mark.usefixtures("real_data")
 def test_evaluate_few_episodes_writes_tables(tmp_path: Path) -> None:
     from agents.evaluate import main
-    from agents.metrics import FAULT_KEYS as kinds
-    from agents.metrics import PER_EPISODE_KEYS
+    from agents.stats import FAULT_KEYS as kinds
+    from agents.stats import PER_EPISODE_KEYS
 
     rows = main(["--scenes", "eth", "--episodes", "3", "--out", str(tmp_path), "--policies", *_specs()])
     assert len(rows) == len(_specs())

@@ -1,5 +1,5 @@
 """Planners over forecasts: the contact check, MPC, the privileged upper bound, the ground-truth
-and static forecasters, the online KDE, and the study's rank-correlation code."""
+and static forecasters, the online KDE."""
 
 from __future__ import annotations
 
@@ -10,10 +10,9 @@ import numpy as np
 import pytest
 
 import crowdenv  # noqa: F401
-from agents.forecast_study import bootstrap, cell_values, correlations, interval, spearman
-from agents.planners import MpcParams, MpcPlanner, MpcPolicy, PrivilegedPolicy, StandStillPolicy
+from agents.baselines import GoalSeekingPolicy, StandStillPolicy
+from agents.planners import MpcParams, MpcPlanner, MpcPolicy, PrivilegedPolicy
 from agents.planners.collision import first_contact, first_contact_numpy
-from crowdenv.baselines import GoalSeekingPolicy
 from crowdenv.envs.config import load_scenario
 from crowdenv.envs.forecasts import GroundTruthForecaster
 from predictor.constant_velocity import StaticPredictor
@@ -173,7 +172,7 @@ def test_mpc_settings_replace_the_defaults_and_bad_ones_are_named():
 def test_mpc_spec_with_settings(tmp_path):
     """``mpc:<forecaster>[:<option>]@k=v,...``: the settings reach the planner and the row label;
     malformed or unknown ones are errors naming the spec."""
-    from agents.evaluate import mpc_predictor, mpc_settings, policy_label
+    from agents.specs import mpc_predictor, mpc_settings, policy_label
 
     spec = "mpc:constant_velocity:0.6@safety_margin=0.2,chance_threshold=0"
     assert mpc_settings(spec) == {"safety_margin": 0.2, "chance_threshold": 0}
@@ -184,8 +183,8 @@ def test_mpc_spec_with_settings(tmp_path):
     (tmp_path / "eth.pt").write_bytes(b"")
     weights = mpc_predictor(f"mpc:social_implicit:{tmp_path}@risk_weight=4", "eth")["weights"]
     assert weights == str(tmp_path / "eth.pt")
-    for bad, match in [("mpc:none@safety_margin", "'safety_margin': expected KEY=VALUE"),
-                       ("mpc:none@margin=1", "margin: not an MPC setting")]:
+    for bad, match in [("mpc:constant_velocity:0@safety_margin", "'safety_margin': expected KEY=VALUE"),
+                       ("mpc:constant_velocity:0@margin=1", "margin: not an MPC setting")]:
         with pytest.raises(ValueError, match=match):
             mpc_predictor(bad)
 
@@ -194,12 +193,13 @@ def test_mpc_spec_with_settings(tmp_path):
 def test_mpc_spec_settings_are_the_planners():
     """The built planner holds the spec's settings; the default values spelt out give the
     default planner's episodes."""
-    from agents.evaluate import build, episode_results
+    from agents.evaluate import episode_results
+    from agents.specs import build
 
-    _, policy = build("mpc:none@safety_margin=0.3,horizon_steps=9", "eth")
+    _, policy = build("mpc:constant_velocity:0@safety_margin=0.3,horizon_steps=9", "eth")
     assert policy.planner.params == MpcParams(safety_margin=0.3, horizon_steps=9)
-    same = episode_results("mpc:none@safety_margin=0.1", "eth", [0, 1])
-    assert same == episode_results("mpc:none", "eth", [0, 1])
+    same = episode_results("mpc:constant_velocity:0@safety_margin=0.1", "eth", [0, 1])
+    assert same == episode_results("mpc:constant_velocity:0", "eth", [0, 1])
 
 
 # --- forecasters ------------------------------------------------------------------------------
@@ -308,11 +308,11 @@ def _episode(env, policy) -> dict[str, float]:
 
 @pytest.mark.usefixtures("real_data")
 def test_planners_avoid_a_recorded_crossing_pedestrian_that_goal_seeking_hits():
-    from agents.evaluate import build
+    from agents.specs import build
 
     goal_env, goal = build("goal", "zara1")
     assert _episode(goal_env, goal)["collision"]
-    for spec in ("mpc:constant_velocity", "mpc:ground_truth", "mpc:none", "privileged"):
+    for spec in ("mpc:constant_velocity", "mpc:ground_truth", "mpc:constant_velocity:0", "privileged"):
         env, policy = build(spec, "zara1")
         m = _episode(env, policy)
         assert m["success"] and not m["collision"], spec
@@ -342,59 +342,25 @@ def test_privileged_never_reads_the_future_through_the_observation():
             break
 
 
-# --- study statistics ---------------------------------------------------------------------------
-
-
-def test_spearman_known_answers():
-    assert spearman([1, 2, 3, 4, 5], [2, 1, 4, 3, 5]) == pytest.approx(0.8)  # 1 - 6*4/120
-    assert spearman([1, 2, 3, 4], [10, 20, 30, 1000]) == pytest.approx(1.0)  # monotone
-    assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
-    # ties get average ranks: x ranks (1.5, 1.5, 3, 4), y ranks (1, 2, 3, 4)
-    rx, ry = np.array([1.5, 1.5, 3, 4]) - 2.5, np.arange(1, 5) - 2.5
-    assert spearman([0, 0, 1, 2], [1, 2, 3, 4]) == pytest.approx(rx @ ry / math.sqrt((rx @ rx) * (ry @ ry)))
-    assert math.isnan(spearman([1, 1, 1], [1, 2, 3])) and math.isnan(spearman([1, 2], [1, 2]))
-
-
-def test_study_correlations_and_bootstrap_on_a_known_case():
-    # 2 scenes x 4 forecasters; within each scene a higher ADE means more collisions (rho = 1),
-    # AMV is unrelated; scene b is harder at lower ADE, so the pooled rho is below 1
-    rng = np.random.default_rng(0)
-    data = {}
-    for scene, base, offset in (("a", 0.1, 0.0), ("b", 0.5, -0.5)):
-        for i in range(4):
-            collision = (rng.random(2000) < base + 0.1 * i).astype(float)
-            data[(scene, f"f{i}")] = {
-                "success": 1 - collision, "collision": collision,
-                "pred_ade": np.full(2000, 1.0 + i + offset), "pred_amv": np.full(2000, [3, 1, 4, 2][i] + 0.0),
-            }
-    cells = {k: cell_values(v) for k, v in data.items()}
-    pooled, within = correlations(cells, "ADE")
-    assert within == pytest.approx(1.0)
-    assert pooled < 0.9
-    assert correlations(cells, "AMV")[1] == pytest.approx(0.0, abs=1e-12)  # ranks (3,1,4,2) vs (1,2,3,4)
-    boot = bootstrap(data, ["ADE", "AMV"], draws=200, seed=1)
-    lo, hi = interval(boot["ADE"]["within"])
-    assert lo == pytest.approx(1.0) and hi == pytest.approx(1.0)  # well separated rates: always 1
-    lo, hi = interval(boot["AMV"]["within"])
-    assert lo == pytest.approx(0.0, abs=1e-12) and hi == pytest.approx(0.0, abs=1e-12)
-
-
 @pytest.mark.slow
 @pytest.mark.usefixtures("real_data")
 def test_evaluate_builds_planner_rows_with_paired_tests(tmp_path):
-    from agents.evaluate import main, mpc_predictor
+    from agents.evaluate import main
+    from agents.specs import mpc_predictor
 
-    specs = ["stand_still", "mpc:constant_velocity", "mpc:constant_velocity:0", "mpc:none", "privileged"]
+    specs = ["stand_still", "mpc:constant_velocity", "mpc:constant_velocity:0", "privileged"]
     rows = main(["--scenes", "hotel", "--episodes", "3", "--out", str(tmp_path), "--policies", *specs])
     labels = [r["policy"] for r in rows]
     assert labels == ["stand-still", "MPC (constant_velocity)", "MPC (constant_velocity, noise 0 m/s)",
-                      "MPC (none)", "privileged (upper bound)"]
+                      "privileged (upper bound)"]
     assert rows[0]["success"] == 0.0  # the inert robot never reaches a goal 8 m away
     md = (tmp_path / "results.md").read_text()
     assert "| p (collision) |" in md and "upper bound" in md
     assert mpc_predictor("mpc:ground_truth") == {"type": "ground_truth", "num_samples": 1}
     with pytest.raises(ValueError, match="forecaster"):
         mpc_predictor("mpc:oracle")
+    with pytest.raises(ValueError, match="is mpc:constant_velocity:0"):  # the MPC on observed velocities
+        mpc_predictor("mpc:none")
     with pytest.raises(SystemExit):
         main(["--policies", "mpc:static:0.3", "--episodes", "1"])
 
@@ -402,7 +368,7 @@ def test_evaluate_builds_planner_rows_with_paired_tests(tmp_path):
 def test_mpc_spec_with_a_weights_folder(tmp_path):
     """``mpc:social_implicit:<folder>`` loads ``<folder>/<scene>.pt`` instead of the shipped
     file; a missing folder or file is an error naming it."""
-    from agents.evaluate import mpc_predictor, policy_label
+    from agents.specs import mpc_predictor, policy_label
 
     (tmp_path / "eth.pt").write_bytes(b"")
     spec = f"mpc:social_implicit:{tmp_path}"
@@ -472,27 +438,28 @@ def test_evaluate_on_the_training_windows(tmp_path):
 def test_tune_mpc_on_ray_gives_the_figures_of_one_process(monkeypatch):
     """``tune_mpc --ray`` runs the same episodes as Ray tasks (here 3 chunks of 2): the same
     episodes in seed order, so the same figures."""
-    from agents import tune_mpc
-    from agents.tune_mpc import outcomes, score
+    from agents.tools import tune_mpc
+    from agents.tools.tune_mpc import outcomes, score
 
     monkeypatch.setattr(tune_mpc, "CHUNK_EPISODES", 2)
     p = MpcParams(safety_margin=0.2)
-    serial = outcomes(["mpc:none"], "eth", p, 10_000, 6)
-    assert outcomes(["mpc:none"], "eth", p, 10_000, 6, use_ray=True) == serial
-    assert score(["mpc:none"], "eth", p, 6, 10_000, use_ray=True) == score(["mpc:none"], "eth", p, 6, 10_000)
+    serial = outcomes(["mpc:constant_velocity:0"], "eth", p, 10_000, 6)
+    assert outcomes(["mpc:constant_velocity:0"], "eth", p, 10_000, 6, use_ray=True) == serial
+    spec = ["mpc:constant_velocity:0"]
+    assert score(spec, "eth", p, 6, 10_000, use_ray=True) == score(spec, "eth", p, 6, 10_000)
 
 
 @pytest.mark.usefixtures("real_data")
 def test_tune_mpc_confirmation_is_paired_and_agrees_with_the_scores():
     """``confirm``: the same settings on both sides differ in no episode (p = 1); other settings
     give the success rates ``score`` gives on the same seeds."""
-    from agents.tune_mpc import confirm, score
+    from agents.tools.tune_mpc import confirm, score
 
-    same = confirm(["mpc:none"], "eth", MpcParams(), MpcParams(), 5, 20_000)
-    assert same == [{"spec": "mpc:none", "start": same[0]["start"], "chosen": same[0]["start"],
+    same = confirm(["mpc:constant_velocity:0"], "eth", MpcParams(), MpcParams(), 5, 20_000)
+    assert same == [{"spec": "mpc:constant_velocity:0", "start": same[0]["start"], "chosen": same[0]["start"],
                      "won": 0, "lost": 0, "p": 1.0}]
     wide = MpcParams(safety_margin=0.4)
-    row = confirm(["mpc:none"], "eth", MpcParams(), wide, 5, 20_000)[0]
-    assert row["start"] == score(["mpc:none"], "eth", MpcParams(), 5, 20_000)[0]
-    assert row["chosen"] == score(["mpc:none"], "eth", wide, 5, 20_000)[0]
+    row = confirm(["mpc:constant_velocity:0"], "eth", MpcParams(), wide, 5, 20_000)[0]
+    assert row["start"] == score(["mpc:constant_velocity:0"], "eth", MpcParams(), 5, 20_000)[0]
+    assert row["chosen"] == score(["mpc:constant_velocity:0"], "eth", wide, 5, 20_000)[0]
     assert row["chosen"] - row["start"] == pytest.approx((row["won"] - row["lost"]) / 5)

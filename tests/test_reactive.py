@@ -89,7 +89,7 @@ def test_simultaneous_contacts_get_the_same_collision_kind_in_any_reported_order
     by the robot's fault (column 234), one by the pedestrian's (235). pymunk's report order
     depends on the env's history of reused bodies; the episode's kind and ``collided_with`` must
     not (the lower column decides)."""
-    from agents.evaluate import build
+    from agents.specs import build
 
     outcomes = []
     for reverse in (False, True):
@@ -265,7 +265,7 @@ def test_start_and_goal_keep_clear_of_arrivals() -> None:
 
 
 def test_evaluate_builds_reactive_envs_with_the_stand_still_baseline() -> None:
-    from agents.evaluate import build
+    from agents.specs import build
 
     env, policy = build("stand_still", "eth", pedestrians="reactive", arrivals={"intangible_time": 1.0})
     cfg = env.unwrapped.cfg

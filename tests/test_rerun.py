@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from crowdenv.record import record
+from agents.record import record
 
 pytestmark = pytest.mark.usefixtures("real_data")
 
@@ -25,9 +25,7 @@ def _read(path: Path) -> dict[str, list]:
     return rows
 
 def test_recording_has_the_scene_and_sample_clouds(tmp_path: Path) -> None:
-    out = record(
-        "CrowdNav-Zara2-v0", "goal", 2, tmp_path / "zara2.rrd", seed=1, predictor="constant_velocity"
-    )
+    out = record("CrowdNav-Zara2-v0", "mpc:constant_velocity", 2, tmp_path / "zara2.rrd", seed=1)
     rows = _read(out)
     for entity in (
         "/world/bounds",
@@ -53,9 +51,22 @@ def test_recording_has_the_scene_and_sample_clouds(tmp_path: Path) -> None:
     times = [t for t, _ in rows["/world/robot"]]
     assert times == sorted(times)  # episodes laid end to end on sim_time
 
-def test_record_cli_rejects_unknown_policy(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="--policy"):
-        record("CrowdNav-ETH-v0", str(tmp_path / "missing.zip"), 1, tmp_path / "x.rrd")
+def test_record_cli_rejects_unknown_policy_and_env(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="policy folder"):
+        record("CrowdNav-ETH-v0", str(tmp_path / "missing"), 1, tmp_path / "x.rrd")
+    with pytest.raises(ValueError, match="--env"):
+        record("CrowdNav-Mars-v0", "goal", 1, tmp_path / "x.rrd")
+
+
+def test_record_loads_a_shipped_policy_folder(tmp_path: Path) -> None:
+    """A shipped PPO folder drives the recording with its own pipeline (forecasts in the scene)."""
+    from agents.record import main
+
+    out = tmp_path / "eth.rrd"
+    main(["--env", "CrowdNav-ETH-v0", "--policy", "agents/policies/eth_social_implicit_seed0",
+          "--episodes", "1", "--seed", "3", "--out", str(out)])
+    rows = _read(out)
+    assert len(rows["/metrics/episode/success"]) == 1 and "/world/predictions/t01" in rows
 
 
 def test_reset_clears_the_last_episodes_scene_entity_by_entity() -> None:

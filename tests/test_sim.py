@@ -102,7 +102,7 @@ def _quiet_spot(replay: PedestrianReplay, steps: int) -> tuple[int, np.ndarray]:
 
 
 def test_success_path(replay: PedestrianReplay) -> None:
-    from crowdenv.baselines import GoalSeekingPolicy
+    from agents.baselines import GoalSeekingPolicy
 
     env = CrowdNavEnv("eth", predictor="none", bounds_margin=20.0)
     k, p = _quiet_spot(replay, 12)

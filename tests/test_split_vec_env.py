@@ -13,8 +13,8 @@ import pytest
 import torch
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
-from agents.common import env_factory, pipeline_for
-from agents.split_vec_env import (
+from agents.ppo.pipeline import env_factory, pipeline_for
+from agents.ppo.split_vec_env import (
     AUTO_LOCAL_MAX_CPUS,
     VEC_ENV_KINDS,
     SplitVecEnv,

@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from agents.common import POLICIES_DIR
+from agents.files import POLICIES_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 # a tiny trial: a 2 x 100-step warm start, one PPO rollout (512 steps, n_steps of ppo.yml), 2
@@ -30,8 +30,8 @@ def test_chunks_cover_the_seeds_in_order() -> None:
 
 
 def test_grid_from_yaml_and_flags_with_clear_errors(tmp_path: Path) -> None:
-    from agents.sweep import parse_args, resolve_grid
-    from agents.sweep_grid import trial_specs
+    from agents.tools.sweep import parse_args, resolve_grid
+    from agents.tools.sweep_grid import trial_specs
 
     grid_file = tmp_path / "grid.yml"
     grid_file.write_text("scenes: [eth, hotel]\nseeds: [0, 1]\ntrain_args: ['--eval-freq', '4000']\n")
@@ -56,7 +56,7 @@ def test_grid_from_yaml_and_flags_with_clear_errors(tmp_path: Path) -> None:
     assert [s["name"] for s in trial_specs(grid)] == [
         "eth_social_implicit_seed0", "eth_social_implicit_seed1", "eth_none_seed0", "eth_none_seed1",
         "hotel_social_implicit_seed0", "hotel_none_seed0"]
-    from agents.sweep_grid import baseline_specs
+    from agents.tools.sweep_grid import baseline_specs
 
     assert [b["name"] for b in baseline_specs(grid)][:2] == ["eth_orca", "eth_mpc-social_implicit"]
     for bad in ("scene_seeds: {zara1: [0]}\n", "scene_seeds: {eth: []}\n", "baselines: [mpc:oracle]\n"):
@@ -68,7 +68,7 @@ def test_grid_from_yaml_and_flags_with_clear_errors(tmp_path: Path) -> None:
 
 
 def test_finished_task_with_other_settings_is_an_error(tmp_path: Path) -> None:
-    from agents.sweep import prepare
+    from agents.tools.sweep import prepare
 
     folder = tmp_path / "t"
     assert prepare(folder, {"a": 1}) is True
@@ -83,7 +83,7 @@ def test_finished_task_with_other_settings_is_an_error(tmp_path: Path) -> None:
 @pytest.mark.usefixtures("real_data")
 def test_two_trial_sweep_completes_then_rerun_skips(local_ray: Any, tmp_path: Path,
                                                     capsys: pytest.CaptureFixture[str]) -> None:
-    from agents.sweep import main
+    from agents.tools.sweep import main
 
     out = tmp_path / "sweep"
     argv = ["--scenes", "eth", "--predictors", "none", "--seeds", "0", "1", "--baselines", "orca",
@@ -113,7 +113,7 @@ def test_two_trial_sweep_completes_then_rerun_skips(local_ray: Any, tmp_path: Pa
 def test_failing_trial_is_reported_and_the_other_completes(
     local_ray: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from agents.sweep import main
+    from agents.tools.sweep import main
     from agents.train_ppo import HYPERPARAMS
 
     broken = tmp_path / "ppo.yml"  # a hyperparameter that fails for the Hotel trial only
@@ -148,7 +148,7 @@ def test_sharded_evaluation_equals_serial(local_ray: Any) -> None:
     from agents.evaluate import episode_results, evaluate, evaluate_on_ray, markdown
     from agents.ray_tasks import chunks
 
-    ppo = str(POLICIES_DIR / "eth_social_implicit")
+    ppo = str(POLICIES_DIR / "eth_social_implicit_seed0")
     # episodes do not depend on what the env ran before: one env for all seeds == fresh env per chunk
     for spec in ("orca", ppo):
         serial = episode_results(spec, "eth", range(5))

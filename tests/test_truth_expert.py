@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import crowdenv  # noqa: F401  (registers the envs)
-from agents.evaluate import mpc_predictor
-from agents.imitation import ExpertLabel
 from agents.planners import MpcPolicy
+from agents.ppo.imitation import ExpertLabel
+from agents.specs import mpc_predictor
 
 
 @pytest.mark.parametrize("own_predictor", ["social_implicit", "none"])

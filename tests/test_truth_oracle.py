@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import crowdenv  # noqa: F401  (registers the envs)
-from agents.evaluate import mpc_predictor, policy_label
+from agents.specs import mpc_predictor, policy_label
 from crowdenv.envs.forecasts import GroundTruthForecaster
 
 ALL_COUNTS = list(range(1, 9))
@@ -118,7 +118,7 @@ def test_the_oracle_planner_specs() -> None:
         mpc_predictor("mpc:truth_full:half")
 
 
-POLICY = "agents/policies/eth_social_implicit"  # a shipped Social-Implicit PPO folder
+POLICY = "agents/policies/eth_social_implicit_seed0"  # a shipped Social-Implicit PPO folder
 
 
 def test_a_ppo_policy_with_the_oracle_in_its_observation() -> None:
@@ -126,7 +126,8 @@ def test_a_ppo_policy_with_the_oracle_in_its_observation() -> None:
     its label and stored spec keep the suffix."""
     from stable_baselines3 import PPO
 
-    from agents.evaluate import _relative, build, folder_spec, policy_scene
+    from agents.evaluate import _relative
+    from agents.specs import build, folder_spec, policy_scene
 
     assert folder_spec(f"{POLICY}@truth_short")[1] == {"truth_for_observed": [1, 2, 3, 4, 5, 6, 7]}
     assert folder_spec(f"{POLICY}@truth_full:0.5")[1] == {"truth_for_observed": [8], "truth_weight": 0.5}
@@ -153,10 +154,10 @@ def test_a_ppo_policy_with_the_oracle_in_its_observation() -> None:
 @pytest.mark.parametrize(("spec", "message"), [
     (f"{POLICY}@truth_always", "takes one of"),
     (f"{POLICY}@truth_full:1.5", r"weight must be in \[0, 1\]"),
-    ("agents/policies/eth_none@truth_full", "needs a social_implicit policy"),
+    ("agents/policies/eth_none_seed0@truth_full", "needs a social_implicit policy"),
 ])
 def test_the_ppo_oracle_spec_is_checked(spec: str, message: str) -> None:
-    from agents.evaluate import build
+    from agents.specs import build
 
     with pytest.raises(ValueError, match=message):
         build(spec, "eth")

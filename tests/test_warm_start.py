@@ -1,4 +1,4 @@
-"""The PPO policy's pedestrian encoder, the expert warm start (BC/DAgger) and planner residuals."""
+"""The PPO policy's pedestrian encoder, the expert warm start (BC/DAgger) and shipping a run."""
 
 from __future__ import annotations
 
@@ -7,22 +7,21 @@ import numpy as np
 import pytest
 import torch
 
-from agents.common import make_env, pipeline_for
-from agents.encoder import PedestrianEncoder
-from agents.imitation import Dataset, PretrainConfig, collect, fit, policy_targets
-from agents.residual import HINT_KEY, RESIDUAL_SCALE, residual_target
+from agents.ppo.encoder import PedestrianEncoder
+from agents.ppo.imitation import Dataset, PretrainConfig, collect, fit
+from agents.ppo.pipeline import pipeline_for
 
 K = 10
 
 
-def _space(forecasts: bool, hint: bool = False) -> gym.spaces.Dict:
+def _space(forecasts: bool, choice: bool = False) -> gym.spaces.Dict:
     box = lambda n: gym.spaces.Box(-50.0, 50.0, (n,), np.float32)  # noqa: E731
     entries = {"robot": box(6), "pedestrians": box(K * 5), "pedestrian_mask": box(K)}
     if forecasts:
         entries["prediction_mean"] = box(K * 24)
         entries["prediction_cov"] = box(K * 36)
-    if hint:
-        entries[HINT_KEY] = box(2)
+    if choice:
+        entries["planner_choice"] = box(7)
     return gym.spaces.Dict(entries)
 
 
@@ -95,8 +94,8 @@ def test_encoder_without_forecasts_reads_no_forecast_input() -> None:
     assert with_f.slot_keys == ("pedestrians", "prediction_mean", "prediction_cov")
     assert without.slot_keys == ("pedestrians",)
     assert with_f.features_dim == without.features_dim
-    hinted = PedestrianEncoder(_space(True, hint=True))
-    assert hinted.robot_keys == ("robot", HINT_KEY) and hinted.robot_net[0].in_features == 8
+    scored = PedestrianEncoder(_space(True, choice=True))
+    assert scored.robot_keys == ("robot", "planner_choice") and scored.robot_net[0].in_features == 13
     assert with_f.robot_keys == ("robot",)
 
 
@@ -105,18 +104,6 @@ def test_encoder_names_a_missing_key() -> None:
     del space.spaces["pedestrian_mask"]
     with pytest.raises(KeyError, match="pedestrian_mask"):
         PedestrianEncoder(space)
-
-
-def test_residual_targets_reproduce_the_expert_action() -> None:
-    rng = np.random.default_rng(0)
-    hints = rng.uniform(-1, 1, (50, 2)).astype(np.float32)
-    expert = rng.uniform(-1, 1, (50, 2)).astype(np.float32)
-    target = residual_target(expert, hints)
-    assert np.all(np.abs(target) <= 1.0)
-    np.testing.assert_allclose(np.clip(hints + RESIDUAL_SCALE * target, -1, 1), expert, atol=1e-6)
-    obs = {HINT_KEY: hints}
-    np.testing.assert_array_equal(policy_targets(obs, expert), target)
-    np.testing.assert_array_equal(policy_targets({}, expert), expert)
 
 
 def test_pretrain_config_rejects_bad_values() -> None:
@@ -155,44 +142,13 @@ def test_fit_regresses_the_mean_action_onto_the_labels() -> None:
 
 
 @pytest.mark.usefixtures("real_data")
-def test_residual_with_zero_corrections_is_the_planner() -> None:
-    """A residual policy that outputs zeros drives exactly like ``mpc:social_implicit``."""
-    from agents.planners import MpcPolicy
-
-    pipe = pipeline_for("constant_velocity", residual=True)
-    env = make_env("CrowdNav-ETH-v0", pipe, "eval")
-    raw = gym.make("CrowdNav-ETH-v0", config={"predictor": pipe["predictor"], "window": "eval"})
-    planner = MpcPolicy(raw.unwrapped.cfg)
-    obs, _ = env.reset(seed=4)
-    raw_obs, _ = raw.reset(seed=4)
-    for _ in range(30):
-        hint = planner.act(raw_obs)
-        np.testing.assert_array_equal(obs[HINT_KEY], np.clip(hint, -1, 1))
-        obs, _, term, trunc, _ = env.step(np.zeros(2, dtype=np.float32))
-        raw_obs, _, raw_term, raw_trunc, _ = raw.step(hint)
-        np.testing.assert_array_equal(env.unwrapped.world.robot_position, raw.unwrapped.world.robot_position)
-        assert (term, trunc) == (raw_term, raw_trunc)
-        if term or trunc:
-            break
-    with pytest.raises(ValueError, match="residual action"):
-        env.reset(seed=0)
-        env.step(np.array([np.nan, 0.0], dtype=np.float32))
-
-
-@pytest.mark.usefixtures("real_data")
-def test_residual_env_passes_the_checkers(check_wrapped_env) -> None:  # noqa: ANN001
-    env = make_env("CrowdNav-ETH-v0", pipeline_for("none", residual=True), "train")
-    check_wrapped_env(env)
-
-
-@pytest.mark.usefixtures("real_data")
 def test_dagger_collection_labels_every_visited_state() -> None:
     """Round 0 follows the expert: the executed actions are the labels, every step is stored, and
     a learner round (beta = 0) stores the expert's labels of the learner's own states."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from agents.imitation import labelled_env_factory
+    from agents.ppo.imitation import labelled_env_factory
 
     pipe = pipeline_for("constant_velocity")
     vec = DummyVecEnv([labelled_env_factory("CrowdNav-ETH-v0", pipe, "mpc", "train") for _ in range(2)])
@@ -214,7 +170,7 @@ def test_dagger_collection_labels_every_visited_state() -> None:
 
 
 def test_dotted_overrides_are_nested_and_checked() -> None:
-    from agents.common import parse_dotted_set
+    from agents.settings import parse_settings as parse_dotted_set
 
     assert parse_dotted_set(["reward.collision=-1.0", "reward.discomfort_scale=0", "time_limit=20"]) == {
         "reward": {"collision": -1.0, "discomfort_scale": 0}, "time_limit": 20}
@@ -231,13 +187,13 @@ def test_hp_set_overrides_the_resolved_hyperparameters_and_names_bad_keys() -> N
 
     hp = load_hyperparams("CrowdNav-ETH-v0")
     assert override_hyperparams(hp, None) == hp
-    out = override_hyperparams(hp, ["learning_rate=lin_1.0e-4", "scored_fan.weight_scale=60",
-                                    "scored_fan.init_weights.chosen=6"])
-    assert out["learning_rate"] == "lin_1.0e-4" and out["scored_fan"]["weight_scale"] == 60
-    assert out["scored_fan"]["init_weights"] == {**hp["scored_fan"]["init_weights"], "chosen": 6}
-    assert hp["learning_rate"] == "lin_3.0e-4" and hp["scored_fan"]["weight_scale"] == 20.0  # untouched
+    out = override_hyperparams(hp, ["learning_rate=lin_1.0e-4", "planner_scored.weight_scale=60",
+                                    "planner_scored.init_weights.chosen=6"])
+    assert out["learning_rate"] == "lin_1.0e-4" and out["planner_scored"]["weight_scale"] == 60
+    assert out["planner_scored"]["init_weights"] == {**hp["planner_scored"]["init_weights"], "chosen": 6}
+    assert hp["learning_rate"] == "lin_3.0e-4" and hp["planner_scored"]["weight_scale"] == 20.0  # untouched
     for bad, named in (("learnin_rate=1", "'learnin_rate'"), ("learning_rate.x=1", "'learning_rate'"),
-                       ("scored_fan.foo=1", "'scored_fan.foo'"), ("lr", "--hp-set")):
+                       ("planner_scored.foo=1", "'planner_scored.foo'"), ("lr", "--hp-set")):
         with pytest.raises(ValueError, match=named):
             override_hyperparams(hp, [bad])
     items = ["n_epochs=3", "gamma=0.9"]
@@ -262,20 +218,21 @@ def test_hyperparameters_name_the_encoder_and_the_warm_start() -> None:
 
 @pytest.mark.slow
 @pytest.mark.usefixtures("real_data")
-def test_residual_policy_trains_ships_and_evaluates(tmp_path) -> None:  # noqa: ANN001
-    """``--residual on`` end to end: the pipeline is recorded, the shipped folder rebuilds the
-    residual env in ``evaluate.py``, and the label says what the policy is."""
+def test_policy_trains_ships_and_evaluates(tmp_path) -> None:  # noqa: ANN001
+    """A continuous policy end to end: the pipeline is recorded, the shipped folder (without the
+    optimizer's state) rebuilds the env in ``evaluate.py``, and the label says what the policy is."""
     from agents import train_ppo
-    from agents.common import load_yaml
-    from agents.evaluate import episode_results, policy_label
-    from agents.ship import ship
+    from agents.evaluate import episode_results
+    from agents.files import load_yaml
+    from agents.specs import policy_label
+    from agents.tools.ship import ship
 
-    run = train_ppo.main(["--timesteps", "512", "--n-envs", "1", "--predictor", "none", "--residual", "on",
+    run = train_ppo.main(["--timesteps", "512", "--n-envs", "1", "--predictor", "none",
                           "--pretrain", "none", "--critic-warmup", "1", "--eval-freq", "512",
                           "--eval-episodes", "1", "--out", str(tmp_path / "run"), "--no-progress"])
     cfg = load_yaml(run / "config.yml")
-    assert cfg["pipeline"]["residual"] == "velocity" and HINT_KEY in cfg["pipeline"]["keys"]
-    folder = ship(run, "final", name="eth_none_residual", root=tmp_path)
+    assert cfg["pipeline"]["keys"] == ["robot", "pedestrians", "pedestrian_mask"]
+    folder = ship(run, "final", name="eth_none_seed0", root=tmp_path)
     from stable_baselines3 import PPO
 
     trained = PPO.load(run / "final_model.zip", device="cpu").policy.state_dict()
@@ -283,6 +240,6 @@ def test_residual_policy_trains_ships_and_evaluates(tmp_path) -> None:  # noqa: 
     assert not shipped.policy.optimizer.state  # Adam's moments dropped ...
     assert all(torch.equal(v, shipped.policy.state_dict()[k]) for k, v in trained.items())  # ... weights kept
     assert (folder / "model.zip").stat().st_size < 0.6 * (run / "final_model.zip").stat().st_size
-    assert policy_label(str(folder)).startswith("PPO (none, seed 0, residual")
+    assert policy_label(str(folder)) == "PPO (none, seed 0, 512 steps)"
     results = episode_results(str(folder), "eth", [0, 1])
     assert len(results) == 2

@@ -18,9 +18,9 @@ default:
   policy_kwargs:
     net_arch: [128, 128]
     log_std_init: -0.5
-    features_extractor: pedestrian_encoder  # agents/encoder.py (``flatten``: SB3's default)
+    features_extractor: pedestrian_encoder  # agents/ppo/encoder.py (``flatten``: SB3's default)
     share_features_extractor: false         # the critic warm-up trains the critic alone
-  pretrain:               # warm start (agents/imitation.py); method none: PPO from scratch
+  pretrain:               # warm start (agents/ppo/imitation.py); method none: PPO from scratch
     method: bc
     expert: mpc           # mpc (on the env's forecast clouds), mpc_constant_velocity (on CV clouds),
                           # mpc_ground_truth (on the observed people's true futures) or
@@ -33,12 +33,12 @@ default:
     learning_rate: 1.0e-3
     log_std: -1.0         # policy log std after cloning
   critic_warmup: 10       # PPO rollouts with the actor frozen after the warm start
-  residual: false         # true: the policy corrects the MPC's action (agents/residual.py)
-  residual_log_std: -1.5  # residual policies without a warm start: initial log std of the correction
-  actions: continuous     # or fan: one of the MPC's candidate velocities (agents/fan_actions.py)
-  planner_costs: false    # fan only: the policy scores the candidates from the MPC's terms
-                          # (agents/planner_costs.py, agents/scored_fan.py), starting as the MPC
-  scored_fan:             # its policy's settings (defaults: agents/scored_fan.py)
+  actions: continuous     # or candidates: one of the MPC's candidate velocities
+                          # (agents/ppo/candidate_actions.py)
+  planner_costs: false    # candidates only: the policy scores the candidates from the MPC's terms
+                          # (agents/ppo/planner_features.py, agents/ppo/planner_scored.py), starting
+                          # as the MPC
+  planner_scored:         # its policy's settings (defaults: agents/ppo/planner_scored.py)
     init_weights: {progress: -4.0, risk: -32.0, feasible: 12.0, chosen: 3.0, fallback: 40.0}
     weight_scale: 20.0
   eval_freq: 20000        # env steps (all envs together) between evaluations

@@ -1,6 +1,6 @@
 """Sampling-based model-predictive control over forecast sample clouds.
 
-Every control step the planner scores a fan of constant robot velocities (``speeds`` x
+Every control step the planner scores a set of candidate constant robot velocities (``speeds`` x
 ``headings`` around the goal direction, plus standing still) held over the forecast horizon:
 
 * **collision risk**: for each pedestrian and each of its S forecast samples, the first contact
@@ -16,7 +16,7 @@ Every control step the planner scores a fan of constant robot velocities (``spee
   minus the current distance, over ``max_speed * progress_horizon`` (in [-1, 0]);
 * score = progress + ``risk_weight`` * risk; the best candidate is applied for one step.
 
-With ``recourse`` (contingency planning; needs ``second_speeds``) a first velocity is held for
+With ``contingency`` (contingency planning; needs ``second_speeds``) a first velocity is held for
 ``switch_steps`` forecast steps, and then, separately for every forecast sample s taken as the
 future (sample s of every pedestrian together), the second-stage velocity that is best against
 that future: the risk, the chance of contact and the time to contact of a first velocity are
@@ -55,13 +55,13 @@ class MpcParams:
     chance_threshold: float = 0.1  # max probability of contact within chance_horizon
     chance_horizon: float = 2.0  # [s]
     progress_horizon: float = 1.0  # [s]
-    #: second-stage fan (speeds x headings, plus standing still) the robot may switch to after
+    #: second-stage candidates (speeds x headings, plus standing still) the robot may switch to after
     #: the first step; empty = constant velocities over the whole horizon
     second_speeds: tuple[float, ...] = ()
     second_headings: int = 12
     switch_steps: int = 1  #: forecast steps the first velocity is held before the second stage
     #: choose the second stage per forecast sample (contingency planning, see the module)
-    recourse: bool = False
+    contingency: bool = False
 
     def __post_init__(self) -> None:
         if not self.speeds or min(self.speeds) <= 0 or max(self.speeds) > 1:
@@ -82,8 +82,8 @@ class MpcParams:
         if self.second_speeds and self.switch_steps >= self.horizon_steps:
             raise ValueError(f"switch_steps: must be < horizon_steps ({self.horizon_steps}), "
                              f"got {self.switch_steps}")
-        if self.recourse and not self.second_speeds:
-            raise ValueError("recourse: needs a second stage (second_speeds)")
+        if self.contingency and not self.second_speeds:
+            raise ValueError("contingency: needs a second stage (second_speeds)")
 
 
 def fan(speeds: tuple[float, ...], headings: int, max_speed: float) -> np.ndarray:
@@ -106,7 +106,7 @@ def candidate_paths(
     """Candidate robot paths: (first velocities (C, 2) [m/s], positions at the knots ``j * dt``
     (C, horizon_steps + 1, 2) [m], velocity after the first ``switch_steps`` steps (C, 2) [m/s]).
     Constant velocities, or every first velocity followed by every second-stage velocity (the
-    first velocity's index is the row // the second fan's size)."""
+    first velocity's index is the row // the second set's size)."""
     first = candidate_velocities(params, max_speed)
     n = params.horizon_steps + 1
     t = np.arange(n) * dt
@@ -136,7 +136,7 @@ class MpcPlanner:
         self.reach = robot_radius + pedestrian_radius + params.safety_margin  # [m]
         self.dt = dt  # [s] between forecast steps
         self.velocities, self.paths, self.second = candidate_paths(params, max_speed, dt)
-        if params.recourse:  # the candidates are the first velocities; paths hold every branch
+        if params.contingency:  # the candidates are the first velocities; paths hold every branch
             self.velocities = candidate_velocities(params, max_speed)
             self.second = fan(params.second_speeds, params.second_headings, max_speed)
         self.last_scores: dict[str, np.ndarray] = {}
@@ -163,12 +163,12 @@ class MpcPlanner:
         if knots.shape[0] == 0:
             risk = chance = np.zeros(len(self.velocities))
             time_to_contact = np.full(len(self.velocities), horizon)
-        elif p.recourse:
+        elif p.contingency:
             contact = self._branches(knots, valid, self.reach)  # (C, C2, K, S)
             weight = np.exp(-contact / p.risk_tau)  # 0 where no contact
             risk = (1.0 - np.prod(1.0 - weight, axis=2)).min(axis=1).mean(axis=1)
             chance = (contact <= p.chance_horizon).any(axis=2).min(axis=1).mean(axis=1)
-            time_to_contact = _recourse_time(contact, horizon)
+            time_to_contact = _contingency_time(contact, horizon)
         else:
             paths = self.paths[:, : knots.shape[1]]
             contact = self.contact(paths, knots, valid, self.dt, self.reach)  # (C, K, S)
@@ -186,8 +186,8 @@ class MpcPlanner:
         else:  # no safe candidate: put the bare contact (no safety margin) off as long as possible
             if knots.shape[0] and p.safety_margin > 0:
                 bare_reach = self.reach - p.safety_margin
-                if p.recourse:
-                    time_to_contact = _recourse_time(self._branches(knots, valid, bare_reach),
+                if p.contingency:
+                    time_to_contact = _contingency_time(self._branches(knots, valid, bare_reach),
                                                      horizon)
                 else:
                     bare = self.contact(self.paths[:, : knots.shape[1]], knots, valid, self.dt,
@@ -201,12 +201,12 @@ class MpcPlanner:
 
     def _branches(self, knots: np.ndarray, valid: np.ndarray, reach: float) -> np.ndarray:
         """(C, C2, K, S) [s] first-contact times of every first velocity's every second-stage
-        branch (``recourse``) with every pedestrian sample, at ``reach`` [m]."""
+        branch (``contingency``) with every pedestrian sample, at ``reach`` [m]."""
         contact = self.contact(self.paths[:, : knots.shape[1]], knots, valid, self.dt, reach)
         return contact.reshape(len(self.velocities), len(self.second), *contact.shape[1:])
 
 
-def _recourse_time(contact: np.ndarray, horizon: float) -> np.ndarray:
+def _contingency_time(contact: np.ndarray, horizon: float) -> np.ndarray:
     """(C,) [s]: over the samples, the mean of the latest first contact with anyone (capped at
     ``horizon``) that a second-stage branch reaches, from (C, C2, K, S) contact times."""
     return np.minimum(contact.min(axis=2), horizon).max(axis=1).mean(axis=1)
@@ -246,14 +246,14 @@ def observation_knots(
     return knots, np.ones(knots.shape[:2], dtype=bool)
 
 
-#: named sets of settings a spec or ``--planner-set`` may give by name (``mpc:<f>@recourse``)
+#: named sets of settings a spec or ``--planner-set`` may give by name (``mpc:<f>@contingency``)
 PRESETS: dict[str, dict[str, Any]] = {
-    "recourse": {"second_speeds": (0.5, 1.0), "second_headings": 12, "switch_steps": 3,
-                 "recourse": True},
+    "contingency": {"second_speeds": (0.5, 1.0), "second_headings": 12, "switch_steps": 3,
+                    "contingency": True},
 }
 SOURCES = ("samples", "velocity")  #: what an :class:`MpcPolicy` plans on
-#: settings that shape the candidate fan, which fan actions and planner costs index
-FAN_SETTINGS = ("speeds", "headings", "second_speeds", "second_headings")
+#: settings that shape the candidate velocities, which candidate actions and planner features index
+CANDIDATE_SETTINGS = ("speeds", "headings", "second_speeds", "second_headings")
 
 
 def mpc_params(settings: Mapping[str, Any] | None, option: str = "planner") -> MpcParams:
@@ -292,10 +292,10 @@ def observation_mpc(env: Any, source: str, option: str,
     ``option`` names the wrapper's setting in the errors."""
     if source not in SOURCES:
         raise ValueError(f"{option} source: expected one of {SOURCES}, got {source!r}")
-    fixed = sorted(set(settings or {}) & set(FAN_SETTINGS))
+    fixed = sorted(set(settings or {}) & set(CANDIDATE_SETTINGS))
     if fixed:
-        raise ValueError(f"{option} planner.{fixed[0]}: the fan of candidates is fixed in a policy's "
-                         "pipeline (agents/fan_actions.py)")
+        raise ValueError(f"{option} planner.{fixed[0]}: the candidate velocities are fixed in a "
+                         "policy's pipeline (agents/ppo/candidate_actions.py)")
     cfg = env.unwrapped.cfg
     if source == "samples" and cfg.predictor.type == "none":
         raise ValueError(f"{option} source 'samples' needs forecast clouds: the predictor is 'none'")
@@ -336,14 +336,3 @@ class MpcPolicy:
             return self.act(obs), None
         actions = [self.act({k: np.asarray(v)[i] for k, v in obs.items()}) for i in range(len(robot))]
         return np.stack(actions), None
-
-
-class StandStillPolicy:
-    """The inert robot: the zero action every step (what the crowd does to a robot that waits)."""
-
-    def predict(
-        self, obs: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, None]:
-        robot = np.asarray(obs["robot"])
-        return np.zeros(robot.shape[:-1] + (2,), dtype=np.float32), None

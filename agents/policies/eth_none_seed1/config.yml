@@ -1,13 +1,14 @@
 algo: ppo
+recipe: planner_scored
 env_id: CrowdNav-ETH-v0
 scene: eth
 seed: 1
-timesteps: 100000
-n_envs: 1
+timesteps: 200000
+n_envs: 2
 eval_freq: 20000
 n_eval_episodes: 50
 eval_seed: 1000000
-policy: MultiInputPolicy
+policy: agents.scored_fan:PlannerScoredFanPolicy
 hyperparams:
   n_steps: 512
   batch_size: 256
@@ -26,15 +27,16 @@ hyperparams:
     log_std_init: -0.5
     features_extractor: pedestrian_encoder
     share_features_extractor: false
-pretrain:
-  expert: mpc
-  rounds: 4
-  steps_per_round: 20000
-  beta: 0.5
-  epochs: 6
-  batch_size: 256
-  learning_rate: 0.001
-  log_std: -1.0
+scored_fan:
+  init_weights:
+    progress: -4.0
+    risk: -32.0
+    feasible: 12.0
+    chosen: 3.0
+    fallback: 40.0
+  weight_scale: 20.0
+pretrain: null
+expert_forecaster_weights: null
 critic_warmup: 10
 init_from: null
 env_set: {}
@@ -45,6 +47,8 @@ pipeline:
   - robot
   - pedestrians
   - pedestrian_mask
+  - planner_costs
+  - planner_choice
   scales:
     robot:
     - 1.0
@@ -59,26 +63,38 @@ pipeline:
     - 1.0
     - 1.0
     - 1.0
+  planner_costs: velocity
+  planner:
+    safety_margin: 0.2
+    risk_tau: 1.0
+    chance_horizon: 3.0
+  actions: fan
 memo_forecasts: false
 forecaster_weights: null
 cli:
   env: CrowdNav-ETH-v0
-  timesteps: 100000
+  timesteps: null
   seed: 1
-  n_envs: 1
+  n_envs: null
   predictor: none
-  out: runs/sweep_5scenes/trials/eth_none_seed1/run
+  out: runs/scored_ps/eth_none_s1
   eval_freq: null
   eval_episodes: null
   memo_forecasts: auto
   forecaster_weights: null
-  pretrain: auto
+  pretrain: none
   expert: null
   pretrain_rounds: null
   pretrain_steps: null
   critic_warmup: null
   residual: auto
+  actions: fan
+  planner_costs: 'on'
   init_from: null
+  planner_set:
+  - safety_margin=0.2
+  - risk_tau=1.0
+  - chance_horizon=3.0
   env_set: null
   hyperparams: agents/hyperparams/ppo.yml
   no_progress: true
@@ -170,16 +186,16 @@ machine:
   blas: openblas 0.3.31.188.0 SkylakeX
   cpu_count: 2
 result:
-  env_steps: 100352
-  wall_s: 150.5
-  eval_s: 6.6
-  env_steps_per_s: 666.7
-  env_steps_per_s_excluding_eval: 697.5
-  pretrain_s: 125.0
+  env_steps: 200704
+  wall_s: 381.8
+  eval_s: 19.4
+  env_steps_per_s: 525.6
+  env_steps_per_s_excluding_eval: 553.8
+  pretrain_s: 0.0
   best:
-    timesteps: 20000
-    success: 0.56
-    collision: 0.44
+    timesteps: 120000
+    success: 0.62
+    collision: 0.38
 shipped:
-  from_run: runs/sweep_5scenes/trials/eth_none_seed1/run
+  from_run: runs/scored_ps/eth_none_s1
   checkpoint: final_model.zip

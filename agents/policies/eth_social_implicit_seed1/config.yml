@@ -1,18 +1,20 @@
 algo: ppo
+recipe: planner_scored
 env_id: CrowdNav-ETH-v0
 scene: eth
 seed: 1
-timesteps: 100000
-n_envs: 1
+timesteps: 200000
+n_envs: 2
+vec_env: split
 eval_freq: 20000
 n_eval_episodes: 50
 eval_seed: 1000000
-policy: MultiInputPolicy
+policy: agents.scored_fan:PlannerScoredFanPolicy
 hyperparams:
   n_steps: 512
   batch_size: 256
   n_epochs: 5
-  learning_rate: lin_3.0e-4
+  learning_rate: lin_1.0e-4
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
@@ -26,18 +28,20 @@ hyperparams:
     log_std_init: -0.5
     features_extractor: pedestrian_encoder
     share_features_extractor: false
-pretrain:
-  expert: mpc
-  rounds: 4
-  steps_per_round: 20000
-  beta: 0.5
-  epochs: 6
-  batch_size: 256
-  learning_rate: 0.001
-  log_std: -1.0
+scored_fan:
+  init_weights:
+    progress: -4.0
+    risk: -32.0
+    feasible: 12.0
+    chosen: 3.0
+    fallback: 40.0
+  weight_scale: 20.0
+pretrain: null
+expert_forecaster_weights: null
 critic_warmup: 10
 init_from: null
 env_set: {}
+hard_starts: null
 pipeline:
   predictor:
     type: social_implicit
@@ -46,6 +50,8 @@ pipeline:
   - robot
   - pedestrians
   - pedestrian_mask
+  - planner_costs
+  - planner_choice
   - prediction_mean
   - prediction_cov
   scales:
@@ -64,31 +70,44 @@ pipeline:
     - 1.0
     prediction_mean: 0.2
     prediction_cov: 0.5
+  planner_costs: samples
+  planner:
+    safety_margin: 0.2
+    chance_threshold: 0.0
+  actions: fan
 memo_forecasts: true
 forecaster_weights:
   path: predictor/weights/eth.pt
-  sha256: d8757ee699269b36f1473b3275659422fc44bdc1fe2e89682d2c3eaa0ec08741
+  sha256: be7860ca5c45aadca5dc88a8ddfadf1b0c43f4d768cfa55b6a916aa5c3185bc8
   copy: forecaster.pt
 cli:
   env: CrowdNav-ETH-v0
-  timesteps: 100000
+  timesteps: null
   seed: 1
-  n_envs: 1
+  n_envs: null
   predictor: social_implicit
-  out: runs/sweep_5scenes/trials/eth_social_implicit_seed1/run
+  out: runs/gentle/eth_si_s1
+  vec_env: split
   eval_freq: null
   eval_episodes: null
   memo_forecasts: auto
   forecaster_weights: null
-  pretrain: auto
+  pretrain: none
   expert: null
   pretrain_rounds: null
   pretrain_steps: null
   critic_warmup: null
   residual: auto
+  actions: fan
+  planner_costs: 'on'
   init_from: null
+  planner_set:
+  - safety_margin=0.2
+  - chance_threshold=0.0
+  hard_starts: null
+  hard_share: 0.5
   env_set: null
-  hyperparams: agents/hyperparams/ppo.yml
+  hyperparams: runs/gentle/ppo.yml
   no_progress: true
   rerun: false
 env_config:
@@ -149,6 +168,8 @@ env_config:
     summary: true
     weights: ''
     memoise: false
+    truth_for_observed: []
+    truth_weight: 1.0
   pedestrians:
     model: replay
     interaction_radius: 4.0
@@ -174,21 +195,22 @@ machine:
     numba: 0.68.1
     pymunk: 7.4.0
     scipy: 1.17.1
-  cpu: Intel(R) Xeon(R) Processor
+  cpu: AMD EPYC
   blas: openblas 0.3.31.188.0 SkylakeX
   cpu_count: 2
 result:
-  env_steps: 100352
-  wall_s: 189.5
-  eval_s: 9.5
-  env_steps_per_s: 529.6
-  env_steps_per_s_excluding_eval: 557.5
-  pretrain_s: 143.3
+  env_steps: 200704
+  wall_s: 1077.7
+  eval_s: 88.1
+  env_steps_per_s: 186.2
+  env_steps_per_s_excluding_eval: 202.8
+  pretrain_s: 0.0
   best:
-    timesteps: 40000
-    success: 0.52
-    collision: 0.48
+    timesteps: 0
+    success: 0.72
+    collision: 0.28
 shipped:
-  from_run: runs/sweep_5scenes/trials/eth_social_implicit_seed1/run
+  from_run: runs/gentle/eth_si_s1
   checkpoint: final_model.zip
+  note: an earlier forecaster, learning rate 1e-4
   forecaster: forecaster.pt
