@@ -114,7 +114,7 @@ def make_row(scene: str, spec: str, label: str, results: list[dict[str, Any]], w
            **summarize(results), "wall_s": wall}
     row["extra_pred_keys"] = sorted({k for r in results for k in r if k.startswith("pred_")})
     # per-episode outcomes (JSON only) for paired comparisons between rows: success, collision and
-    # the collision's kind (agents.metrics.FAULT_KEYS, exclusive: at most one is 1 per episode)
+    # the collision's kind (agents.stats.FAULT_KEYS, exclusive: at most one is 1 per episode)
     row["per_episode"] = {k: [int(r[k]) for r in results] for k in PER_EPISODE_KEYS}
     return row
 

@@ -5,7 +5,7 @@
 The grid: ETH x {social_implicit, none} x seeds {0, 1}, ``--timesteps`` env steps per trial (one
 env process each), every trial evaluated on the 200 benchmark episodes, plus the two baselines.
 Reference (same run): the same trials as ``python -m agents.tools.trial`` subprocesses one at a time and
-the baselines in this process. Then ``python agents/sweep.py`` with a local Ray of ``--num-cpus``
+the baselines in this process. Then ``python agents/tools/sweep.py`` with a local Ray of ``--num-cpus``
 CPUs (Ray's start included). Prints both times, the ratio, the load (``os.getloadavg``) and
 whether the two aggregated tables are identical (training is deterministic for a seed).
 """

@@ -282,7 +282,7 @@ def test_training_is_bit_reproducible_on_one_machine(tmp_path: Path) -> None:
     """Three runs with the same seed (2 envs, Social-Implicit forecasts, a warm start, periodic
     evaluations) give the same curve and the same weights, bit for bit: both envs in the
     training process (``local``, what the default ``auto`` is on 2 cores), env 0 there and env 1
-    in a worker (``split``, agents/split_vec_env.py), and SB3's SubprocVecEnv (both envs in
+    in a worker (``split``, agents/ppo/split_vec_env.py), and SB3's SubprocVecEnv (both envs in
     worker processes)."""
     import torch
     from stable_baselines3 import PPO
@@ -369,3 +369,14 @@ def test_evaluation_is_reproducible_under_a_fixed_seed() -> None:
     first, second = run(11), run(11)
     assert first == second
     assert run(12) != first
+
+
+def test_the_public_api_is_imported_on_first_use() -> None:
+    """``import agents`` loads neither torch nor stable-baselines3; the public names resolve."""
+    code = ("import sys, agents\n"
+            "assert not {'torch', 'stable_baselines3', 'gymnasium'} & set(sys.modules), sorted(sys.modules)\n"
+            "from agents import GoalSeekingPolicy, load_policy, mcnemar_exact, run_episodes\n"
+            "assert mcnemar_exact([1, 0], [1, 0]) == (0, 0, 1.0) and callable(run_episodes)\n"
+            "assert set(agents.__all__) <= set(dir(agents))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]

@@ -69,7 +69,7 @@ def test_candidate_env_executes_the_candidate_and_passes_the_checkers(check_wrap
         raw.step(candidate_actions()[i])
         np.testing.assert_array_equal(env.unwrapped.world.robot_position, raw.unwrapped.world.robot_position)
     for bad in (97, -1, 2.5, np.array([1, 2])):
-        with pytest.raises(ValueError, match="fan action"):
+        with pytest.raises(ValueError, match="candidate action"):
             env.step(bad)
 
 

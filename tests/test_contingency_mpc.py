@@ -8,7 +8,7 @@ import pytest
 from agents.planners import MpcParams, MpcPlanner, mpc_params
 from agents.planners.mpc import candidate_paths
 
-# one first velocity each way along x (and standing still), the same fan for the second stage
+# one first velocity each way along x (and standing still), the same candidates for the second stage
 _FAN = {"speeds": (1.0,), "headings": 2, "second_speeds": (1.0,), "second_headings": 2}
 
 

@@ -387,7 +387,7 @@ def test_mpc_spec_with_a_weights_folder(tmp_path):
 @pytest.mark.usefixtures("real_data")
 def test_mpc_on_a_weights_folder_with_the_shipped_file_runs_the_same_episodes(tmp_path):
     """A folder holding a copy of the shipped weights gives the shipped planner's episodes; one
-    whose file lacks the recentring (stage 3's form) gives other forecasts, so it is read."""
+    whose file lacks the recentring (an older file's form) gives other forecasts, so it is read."""
     import json
     import shutil
     from pathlib import Path

@@ -157,8 +157,9 @@ def test_the_command_runs_the_mpc_on_the_accurate_points_and_writes_its_choice(
     """``main`` with the forecast table and the episodes stubbed: the MPC runs only the
     incumbent and the accuracy-admissible points (each with its own weights file), the choice
     follows the rule, and ``--write`` stores it with the table in the weights file's meta."""
-    from agents import select_full_history, tune_mpc
+    from agents import select_full_history
     from agents.stats import RATE_KEYS
+    from agents.tools import tune_mpc
     from predictor import full_spread
     from predictor.full_spread import FULL_HISTORY_SELECTION_KEY
 

@@ -1,4 +1,4 @@
-"""agents.split_vec_env: env 0 in the main process, the others in workers, with the results of
+"""agents.ppo.split_vec_env: env 0 in the main process, the others in workers, with the results of
 SB3's SubprocVecEnv."""
 
 from __future__ import annotations

@@ -43,10 +43,7 @@ class GoalSeekingPolicy:
         return np.concatenate([forward, turn], axis=-1).astype(np.float32)
 
     def predict(
-        self,
-        obs: dict[str, np.ndarray],
-        state: Any = None,
-        episode_start: Any = None,
+        self, obs: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, None]:
         return self.act(obs["robot"]), None

@@ -86,7 +86,7 @@ class MpcParams:
             raise ValueError("contingency: needs a second stage (second_speeds)")
 
 
-def fan(speeds: tuple[float, ...], headings: int, max_speed: float) -> np.ndarray:
+def velocity_set(speeds: tuple[float, ...], headings: int, max_speed: float) -> np.ndarray:
     """(1 + len(speeds) * headings, 2) [m/s] in the robot frame (x towards the goal): standing
     still first, then ``speeds`` (fractions of ``max_speed``) x ``headings``."""
     angles = 2 * np.pi * np.arange(headings) / headings
@@ -96,8 +96,8 @@ def fan(speeds: tuple[float, ...], headings: int, max_speed: float) -> np.ndarra
 
 
 def candidate_velocities(params: MpcParams, max_speed: float) -> np.ndarray:
-    """(C, 2) [m/s]: the first-step velocities (:func:`fan` of ``speeds`` x ``headings``)."""
-    return fan(params.speeds, params.headings, max_speed)
+    """(C, 2) [m/s]: the first-step velocities (:func:`velocity_set` of ``speeds`` x ``headings``)."""
+    return velocity_set(params.speeds, params.headings, max_speed)
 
 
 def candidate_paths(
@@ -112,7 +112,7 @@ def candidate_paths(
     t = np.arange(n) * dt
     if not params.second_speeds:
         return first, first[:, None, :] * t[None, :, None], first.copy()
-    second = fan(params.second_speeds, params.second_headings, max_speed)
+    second = velocity_set(params.second_speeds, params.second_headings, max_speed)
     v1 = np.repeat(first, len(second), axis=0)
     v2 = np.tile(second, (len(first), 1))
     switch = params.switch_steps * dt  # [s]
@@ -138,7 +138,7 @@ class MpcPlanner:
         self.velocities, self.paths, self.second = candidate_paths(params, max_speed, dt)
         if params.contingency:  # the candidates are the first velocities; paths hold every branch
             self.velocities = candidate_velocities(params, max_speed)
-            self.second = fan(params.second_speeds, params.second_headings, max_speed)
+            self.second = velocity_set(params.second_speeds, params.second_headings, max_speed)
         self.last_scores: dict[str, np.ndarray] = {}
         self.last_choice = 0  #: index into ``velocities`` of the last plan
         self.horizon = params.horizon_steps * dt  #: [s] the contacts are checked over

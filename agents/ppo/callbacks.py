@@ -135,7 +135,7 @@ class FreezeActor(BaseCallback):
         self._frozen: list[Any] = []
 
     def _on_training_start(self) -> None:
-        from agents.imitation import is_actor_parameter
+        from agents.ppo.imitation import is_actor_parameter
 
         policy = self.model.policy
         if getattr(policy, "share_features_extractor", False):

@@ -104,7 +104,7 @@ def make_labelled_env(
     memo_forecasts: bool = False, forecaster_path: str | Path | None = None,
     overrides: Mapping[str, Any] | None = None,
 ) -> gym.Env:
-    """:func:`agents.common.make_env` with :class:`ExpertLabel` under the observation pipeline
+    """:func:`agents.ppo.pipeline.make_env` with :class:`ExpertLabel` under the observation pipeline
     (``overrides``: scenario keywords merged last)."""
     return make_env(env_id, pipeline, window, memo_forecasts, forecaster_path,
                     inner_wrapper=lambda env: ExpertLabel(env, expert), **dict(overrides or {}))

@@ -37,7 +37,7 @@ VEC_ENV_KINDS = ("split", "local", "subproc")
 #: ``auto`` (the default of ``--vec-env``) steps every env in the training process on machines
 #: with at most this many CPUs, else it is ``split``. On 2-core VMs a worker's wake-up costs more
 #: than the env step it runs in parallel: ``local`` measured 1.34x and 1.86x ``split``'s env
-#: steps/s in PPO's rollout loop (two runs) on session 22's AMD EPYC VM and 0.99x on session 16's
+#: steps/s in PPO's rollout loop (two runs) on one 2-core AMD EPYC VM and 0.99x on another
 #: (``benchmarks/vec_env_speed.py``); on more cores the workers' parallel steps are kept.
 AUTO_LOCAL_MAX_CPUS = 2
 

@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> None:
                     help="where the folder goes (default agents/policies/, which evaluate.py "
                     "lists by default; another root keeps a checkpoint out of the table)")
     ap.add_argument("--note", default=None,
-                    help="appended to the policy's row label, e.g. 'stage-5 forecaster'")
+                    help="appended to the policy's row label, e.g. 'an earlier forecaster'")
     args = ap.parse_args(argv)
     print(ship(args.run, args.which, args.name, args.root, args.note))
 
