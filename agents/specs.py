@@ -32,8 +32,6 @@ import zipfile
 from pathlib import Path
 from typing import Any, get_args
 
-import yaml
-
 from agents.files import POLICIES_DIR, load_yaml, weights_fingerprint
 from agents.ppo.candidate_actions import action_mode
 from agents.ppo.pipeline import env_overrides, wrap_pipeline
@@ -236,8 +234,11 @@ def policy_label(spec: str) -> str:
                  else f", noise {p['noise_std']:g} m/s" if "noise_std" in p
                  else f", weights {option[0]}" if option else "")
         for item in _split_settings(spec.partition("@")[2]) if "@" in spec else []:
-            key, _, value = item.partition("=")
-            extra += f", {item}" if item in PRESETS else f", {key} {yaml.safe_load(value)}"
+            if item in PRESETS:
+                extra += f", {item}"
+                continue
+            ((key, value),) = parse_settings([item], f"policy {spec!r}", nested=False).items()
+            extra += f", {key} {value}"
         return f"MPC ({p['type']}{extra})"
     folder, oracle = folder_spec(spec)
     cfg = read_config(folder, spec)

@@ -261,7 +261,10 @@ def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path, capsys) -
     assert "evaluating best_model.zip" in capsys.readouterr().err
     with pytest.raises(ValueError, match="note"):
         ship(run, "final", name="bad", root=tmp_path, note="a | b")  # would split a table row
-    folder = ship(run, "final", name="eth_none_seed0", root=tmp_path, note="an earlier forecaster")
+    with pytest.raises(ValueError, match="recipe 'nope'"):
+        ship(run, "final", root=tmp_path, recipe_name="nope")
+    folder = ship(run, "final", root=tmp_path, note="an earlier forecaster", recipe_name="planner_scored")
+    assert folder.name == "eth_none_seed0" and load_yaml(folder / "config.yml")["recipe"] == "planner_scored"
     label = policy_label(str(folder))
     assert label.startswith(
         "PPO (none, seed 0, planner-scored, safety_margin 0.3, 256 steps")

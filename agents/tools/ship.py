@@ -1,4 +1,4 @@
-"""Copy a training run's policy into ``agents/policies/<scene>_<predictor>/`` for evaluate.py.
+"""Copy a training run's policy into ``agents/policies/<scene>_<predictor>_seed<k>/`` for evaluate.py.
 
     python -m agents.tools.ship runs/ppo/CrowdNav-ETH-v0_none_seed0            # final_model.zip
     python -m agents.tools.ship runs/ppo/CrowdNav-ETH-v0_none_seed0 --which best
@@ -22,17 +22,33 @@ import shutil
 import sys
 from pathlib import Path
 
-from agents.files import POLICIES_DIR, load_yaml, portable, resolve_portable, save_yaml, weights_fingerprint
+from agents.files import (
+    POLICIES_DIR,
+    load_yaml,
+    portable,
+    recipe,
+    resolve_portable,
+    save_yaml,
+    weights_fingerprint,
+)
+from agents.specs import load_ppo
 
 
 def ship(run: Path, which: str = "final", name: str | None = None, root: Path = POLICIES_DIR,
-         note: str | None = None) -> Path:
+         note: str | None = None, recipe_name: str | None = None) -> Path:
     """Copy ``run``'s ``<which>_model.zip`` and config into ``root/<name>``; returns the folder.
-    ``note`` (e.g. which forecaster it was trained with) is appended to its row label."""
+    ``note`` (e.g. which forecaster it was trained with) is appended to its row label;
+    ``recipe_name``: the entry of ``agents/hyperparams/`` the run was trained with (recorded as
+    the folder's ``recipe``; checked to exist for the run's env id and forecaster)."""
     if note is not None and (not note.strip() or any(c in note for c in "|\n")):
         raise ValueError(f"note: a non-empty one-line label without '|', got {note!r}")
     cfg = load_yaml(run / "config.yml")
-    name = name or f"{cfg['scene']}_{cfg['pipeline']['predictor']['type']}"
+    forecaster = cfg["pipeline"]["predictor"]["type"]
+    if recipe_name is not None:
+        recipe(recipe_name, cfg["env_id"], forecaster)
+        named = {"algo": cfg.get("algo", "ppo"), "recipe": recipe_name}  # first, as in the shipped folders
+        cfg = {**named, **{k: v for k, v in cfg.items() if k not in named}}
+    name = name or f"{cfg['scene']}_{forecaster}_seed{cfg['seed']}"
     dest = root / name
     dest.mkdir(parents=True, exist_ok=True)
     _copy_without_optimizer_state(run / f"{which}_model.zip", dest / "model.zip")
@@ -65,9 +81,7 @@ def _copy_without_optimizer_state(source: Path, dest: Path) -> None:
     """Save ``source``'s model to ``dest`` with the optimizer's moment estimates dropped (two
     thirds of the file; evaluation never needs them, and training from the folder restarts
     Adam's moments). The policy's weights are unchanged (tested)."""
-    from stable_baselines3 import PPO
-
-    model = PPO.load(source, device="cpu")
+    model = load_ppo(source)
     model.policy.optimizer.state.clear()
     tmp = dest.with_name(dest.stem + ".tmp.zip")
     model.save(tmp)
@@ -79,14 +93,20 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("run", type=Path, help="training run folder")
     ap.add_argument("--which", choices=("best", "final", "pretrained"), default="final",
                     help="checkpoint: final, best, or pretrained (the warm start alone)")
-    ap.add_argument("--name", default=None, help="folder name (default <scene>_<predictor>)")
+    ap.add_argument("--name", default=None, help="folder name (default <scene>_<predictor>_seed<k>)")
+    ap.add_argument("--recipe", default=None,
+                    help="the recipe the run was trained with, an entry of agents/hyperparams/ "
+                    "(e.g. planner_scored), recorded in the folder's config.yml")
     ap.add_argument("--root", type=Path, default=POLICIES_DIR,
                     help="where the folder goes (default agents/policies/, which evaluate.py "
                     "lists by default; another root keeps a checkpoint out of the table)")
     ap.add_argument("--note", default=None,
                     help="appended to the policy's row label, e.g. 'an earlier forecaster'")
     args = ap.parse_args(argv)
-    print(ship(args.run, args.which, args.name, args.root, args.note))
+    try:
+        print(ship(args.run, args.which, args.name, args.root, args.note, args.recipe))
+    except ValueError as err:
+        raise SystemExit(f"ship: {err}") from None
 
 
 if __name__ == "__main__":
