@@ -26,7 +26,7 @@ python -m predictor.training.calibrate --split "$split" "$out"
 if [ "$split" = zara2 ]; then
     python -m predictor.training.calibrate --split "$split" "$out" --steps full-history-spread
 else
-    python experiments/select_full_history.py --split "$split" --weights "$out" --write \
+    python -m agents.tools.select_full_history --split "$split" --weights "$out" --write \
         --out "$runs/full_history"
 fi
 cp "$out" "predictor/weights/$split.pt"

@@ -16,9 +16,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 from agents.baselines.orca import OrcaParams, OrcaPolicy, orca_line  # noqa: E402
-from agents.common import BASE_KEYS, FORECAST_KEYS, make_env, pipeline_for  # noqa: E402
-from agents.metrics import summarize, wilson_interval  # noqa: E402
-from agents.split_vec_env import vec_env_kind  # noqa: E402
+from agents.ppo.pipeline import BASE_KEYS, FORECAST_KEYS, make_env, pipeline_for  # noqa: E402
+from agents.ppo.split_vec_env import vec_env_kind  # noqa: E402
+from agents.stats import summarize, wilson_interval  # noqa: E402
 
 POLICIES = ROOT / "agents" / "policies"
 
@@ -257,7 +257,7 @@ def test_train_ppo_on_the_official_checkpoint_copies_no_data(tmp_path: Path) -> 
     never shipped); a weights file for it is refused."""
     import yaml
 
-    from agents.evaluate import policy_label
+    from agents.specs import policy_label
 
     out = tmp_path / "run"
     base = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "256", "--n-envs", "1",
@@ -282,7 +282,7 @@ def test_training_is_bit_reproducible_on_one_machine(tmp_path: Path) -> None:
     """Three runs with the same seed (2 envs, Social-Implicit forecasts, a warm start, periodic
     evaluations) give the same curve and the same weights, bit for bit: both envs in the
     training process (``local``, what the default ``auto`` is on 2 cores), env 0 there and env 1
-    in a worker (``split``, agents/split_vec_env.py), and SB3's SubprocVecEnv (both envs in
+    in a worker (``split``, agents/ppo/split_vec_env.py), and SB3's SubprocVecEnv (both envs in
     worker processes)."""
     import torch
     from stable_baselines3 import PPO
@@ -310,7 +310,7 @@ def test_training_is_bit_reproducible_on_one_machine(tmp_path: Path) -> None:
 
 
 def _specs() -> list[str]:
-    from agents.evaluate import policy_folders
+    from agents.specs import policy_folders
 
     return ["goal", "orca", *(str(p) for p in policy_folders() if p.name.startswith("eth_"))]
 
@@ -332,8 +332,8 @@ def test_shipped_policies_exist_for_eth_with_and_without_forecasts() -> None:
 @pytest.mark.usefixtures("real_data")
 def test_evaluate_few_episodes_writes_tables(tmp_path: Path) -> None:
     from agents.evaluate import main
-    from agents.metrics import FAULT_KEYS as kinds
-    from agents.metrics import PER_EPISODE_KEYS
+    from agents.stats import FAULT_KEYS as kinds
+    from agents.stats import PER_EPISODE_KEYS
 
     rows = main(["--scenes", "eth", "--episodes", "3", "--out", str(tmp_path), "--policies", *_specs()])
     assert len(rows) == len(_specs())
@@ -369,3 +369,14 @@ def test_evaluation_is_reproducible_under_a_fixed_seed() -> None:
     first, second = run(11), run(11)
     assert first == second
     assert run(12) != first
+
+
+def test_the_public_api_is_imported_on_first_use() -> None:
+    """``import agents`` loads neither torch nor stable-baselines3; the public names resolve."""
+    code = ("import sys, agents\n"
+            "assert not {'torch', 'stable_baselines3', 'gymnasium'} & set(sys.modules), sorted(sys.modules)\n"
+            "from agents import GoalSeekingPolicy, load_policy, mcnemar_exact, run_episodes\n"
+            "assert mcnemar_exact([1, 0], [1, 0]) == (0, 0, 1.0) and callable(run_episodes)\n"
+            "assert set(agents.__all__) <= set(dir(agents))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]

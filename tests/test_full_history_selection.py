@@ -1,5 +1,5 @@
 """The full-history selection (:mod:`predictor.training.calibrate`, run with the robot by
-``experiments/select_full_history.py``): the rule that picks bin 8's recentring and velocity
+``agents/tools/select_full_history.py``): the rule that picks bin 8's recentring and velocity
 noise from the val forecasts and the MPC's training-window success, the per-setting table of
 :func:`~predictor.training.calibrate.full_history_rows` and the meta it writes."""
 

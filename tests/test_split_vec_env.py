@@ -1,4 +1,4 @@
-"""agents.split_vec_env: env 0 in the main process, the others in workers, with the results of
+"""agents.ppo.split_vec_env: env 0 in the main process, the others in workers, with the results of
 SB3's SubprocVecEnv."""
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import pytest
 import torch
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
-from agents.common import env_factory, pipeline_for
-from agents.split_vec_env import (
+from agents.ppo.pipeline import env_factory, pipeline_for
+from agents.ppo.split_vec_env import (
     AUTO_LOCAL_MAX_CPUS,
     VEC_ENV_KINDS,
     SplitVecEnv,

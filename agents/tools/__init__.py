@@ -1,1 +1,2 @@
-"""Maintainer tooling: shipping policies, tuning, sweeps and the generated results pages."""
+"""Maintainer tooling: shipping policy folders, tuning the MPC, sweeps (grid, trials, report).
+Not needed to use or evaluate a policy."""

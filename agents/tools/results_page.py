@@ -31,9 +31,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.compare import mcnemar_exact
 from agents.evaluate import markdown
-from agents.metrics import wilson_interval
+from agents.stats import mcnemar_exact, wilson_interval
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS_DIR = ROOT / "docs" / "results"

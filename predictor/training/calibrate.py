@@ -27,7 +27,7 @@ Steps, in the order of the shipped recipe (:data:`RECIPE_STEPS`, the default of 
   shipped Zara2 file's last step).
 
 The shipped ETH, Hotel, Univ and Zara1 files instead end with the full-history choice that
-also runs the robot (``experiments/select_full_history.py``: :func:`full_history_rows`,
+also runs the robot (``agents/tools/select_full_history.py``: :func:`full_history_rows`,
 :func:`choose_full_history` and :func:`write_full_history_setting` here, the plain MPC's
 success from ``agents``). The global noise scale and the per-bin input-noise factors
 (``observed_noise``) are chosen by the training run itself (:func:`calibrate_noise`,
@@ -600,7 +600,7 @@ STEPS: dict[str, Callable[[Path, str], dict]] = {
     "full-history-spread": step_full_history_spread,
 }
 #: the steps of the shipped files after training, in order (Zara2 adds full-history-spread;
-#: the other four the full-history choice by the robot, experiments/select_full_history.py)
+#: the other four the full-history choice by the robot, agents/tools/select_full_history.py)
 RECIPE_STEPS = ("recentre-velocity-noise", "speed-range", "crowd-speed", "short-history-accuracy")
 
 
