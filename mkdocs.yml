@@ -26,7 +26,19 @@ plugins:
             filters: ["!^_"]
 nav:
   - Home: index.md
+  - Environments: environment.md
+  - Pedestrian settings: settings.md
+  - Forecaster: forecaster.md
+  - Metrics: metrics.md
+  - Planners and baselines: planners.md
+  - Training: training.md
+  - Evaluation: evaluation.md
+  - Sweeps: sweeps.md
+  - Performance: performance.md
+  - Results: results.md
+  - Findings: findings.md
   - API reference:
       - Environments: api/envs.md
       - Forecasters: api/predictor.md
       - Forecast metrics: api/metrics.md
+      - Robot policies: api/agents.md

@@ -222,7 +222,7 @@ def markdown(rows: list[dict[str, Any]], episodes: int, seed: int, window: str =
                  "(it reads everyone's true future from the replay); min dist between body "
                  "surfaces (negative: overlap); robot fault / ped fault / just appeared: shares of all "
                  "episodes ending in each kind of collision; SPL, min TTC (episodes with a finite one), "
-                 "irregularity, jerk, space compliance: docs/social_metrics.md.")
+                 "irregularity, jerk, space compliance: docs/metrics.md.")
     return "\n".join(lines)
 
 

@@ -18,7 +18,7 @@ FAULT_KEYS = ("collision_robot_fault", "collision_pedestrian_fault", "collision_
 PER_EPISODE_KEYS = ("success", "collision", *FAULT_KEYS)
 #: the outcomes paired tests compare by default (agents/compare.py, the evaluation table)
 PAIRED_OUTCOMES = ("collision", "success")
-# social metrics (crowdenv.envs.social_metrics, docs/social_metrics.md) and, in the reactive mode,
+# social metrics (crowdenv.envs.social_metrics, docs/metrics.md) and, in the reactive mode,
 # how far pedestrians deviated from their recordings [m]
 SOCIAL_KEYS = ("spl", "min_ttc", "path_irregularity", "jerk", "space_compliance", "intangible_contacts",
                "deviation_max", "deviation_mean")

@@ -20,7 +20,7 @@ sampling:
   clearance: 0.2            # [m] free space between robot and pedestrians at the start and the goal
   max_tries: 1000
 reward:                     # CrowdNav-style; kept after the ablation on ETH's training windows
-                            # (collision -1.0 and/or discomfort 0 or 2.0 within noise: docs/ppo.md)
+                            # (collision -1.0 and/or discomfort 0 or 2.0 within noise: docs/findings.md)
   success: 1.0
   collision: -0.25
   out_of_bounds: -0.25

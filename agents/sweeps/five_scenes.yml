@@ -1,4 +1,4 @@
-# The README's five-scene PPO table: python -m agents.tools.sweep --config agents/sweeps/five_scenes.yml
+# A five-scene PPO grid: python -m agents.tools.sweep --config agents/sweeps/five_scenes.yml
 # Every trial: the default recipe of agents/hyperparams/ppo.yml (pedestrian encoder, BC/DAgger
 # warm start from the MPC, critic warm-up, PPO) with the PPO budget below, one env process.
 scenes: [eth, hotel, univ, zara1, zara2]

@@ -4,8 +4,8 @@ forecaster by its online val forecasts **and** by the robot on the scene's train
     python -m agents.tools.select_full_history --split univ --ray --num-cpus 2 --write
 
 This is the last step of the shipped ETH, Hotel, Univ and Zara1 weights (predictor/weights/
-README.md); it lives outside the packages because it runs the robot (``agents``), which
-``predictor`` may not import. The scoring and the rule are library code, tested there
+README.md); it is agents' tooling because it runs the robot, which ``predictor`` may not
+import. The scoring and the rule are library code, tested there
 (:mod:`predictor.training.calibrate`: ``full_history_rows``, ``choose_full_history``,
 ``write_full_history_setting``).
 

@@ -1,4 +1,4 @@
-"""Who caused a robot-pedestrian contact (the rule, applied in this order; docs/social_metrics.md).
+"""Who caused a robot-pedestrian contact (the rule, applied in this order; docs/settings.md).
 
 1. ``just_appeared``: the pedestrian's track began at most :data:`JUST_APPEARED_TIME` before the
    contact (people who step into the annotated area next to the robot);

@@ -1,4 +1,4 @@
-"""Social-navigation metrics of one episode (definitions and sources: docs/social_metrics.md).
+"""Social-navigation metrics of one episode (definitions and sources: docs/metrics.md).
 
 * ``spl``: success weighted by path length, S * l / max(p, l) (Anderson et al. 2018), with l the
   straight start-goal distance [m] and p the robot's path length [m];
