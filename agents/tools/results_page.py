@@ -27,6 +27,7 @@ import json
 import re
 import shutil
 import sys
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -180,16 +181,21 @@ def readme_block(runs: dict[str, dict[str, Any]], forecaster: dict[str, Any] | N
     """The README's leaderboards (no intervals: docs/results.md has them) and the forecaster's Table 1."""
     parts = [BEGIN]
     for setting, run in runs.items():
-        parts += ["", f"**{setting.capitalize()} pedestrians.** {_episodes_note(run)}.", "",
+        parts += ["", _wrap(f"**{setting.capitalize()} pedestrians.** {_episodes_note(run)}."), "",
                   leaderboard(run["rows"], intervals=False)]
     if forecaster is not None:
-        parts += ["", f"**The forecaster** (`python -m predictor.evaluate --split all`). {TABLE1_NOTE}", "",
-                  table1(forecaster)]
+        title = "**The forecaster** (`python -m predictor.evaluate --split all`)."
+        parts += ["", _wrap(f"{title} {TABLE1_NOTE}"), "", table1(forecaster)]
     if online is not None:
-        parts += ["", "**The forecaster online** (`python -m predictor.evaluate --protocol online "
-                  "--split all`). " + ONLINE_NOTE, "", online_means(online)]
+        parts += ["", _wrap("**The forecaster online** (`python -m predictor.evaluate --protocol online "
+                            "--split all`). " + ONLINE_NOTE), "", online_means(online)]
     parts += ["", END]
     return "\n".join(parts)
+
+
+def _wrap(text: str) -> str:
+    """Prose as lines of at most 100 characters (the README keeps its prose lines short)."""
+    return textwrap.fill(text, width=100, break_on_hyphens=False)
 
 
 def results_page(runs: dict[str, dict[str, Any]], forecaster: dict[str, Any] | None = None,

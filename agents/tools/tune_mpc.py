@@ -14,9 +14,9 @@ does (the same figures). ``--start KEY=VALUE ...`` starts the search (and the co
 
 The chosen value is the best of many trials on the same episodes, so its gain is biased upward:
 confirm it on other episodes before relying on it: ``--confirm-episodes N`` compares the start
-and the chosen settings on N training episodes from ``--confirm-seed`` (docs/findings.md, "Planner
-settings chosen on training windows rarely survive fresh episodes": a +0.017 gain on 2000 ETH episodes was gone on 800
-fresh ones).
+and the chosen settings on N training episodes from ``--confirm-seed`` (docs/findings.md,
+"Planner settings chosen on training windows rarely survive fresh episodes": a +0.017 gain on
+2000 ETH episodes was gone on 800 fresh ones).
 """
 
 from __future__ import annotations
