@@ -17,6 +17,8 @@ from pathlib import Path
 import torch
 
 from crowdenv.data.catalog import SPLITS
+from predictor.evaluation.budget import DEFAULT_BUDGET, SampleBudget
+from predictor.evaluation.budget import add_arguments as add_budget_arguments
 from predictor.evaluation.table1 import evaluate_model
 from predictor.inference import load_official, load_pretrained
 from predictor.windows import load_scenes
@@ -27,9 +29,8 @@ SHIFTS = (-0.1, -0.01, 0.0, 0.01, 0.1)  # [m]
 def run(
     split: str,
     weights: str = "ours",
+    budget: SampleBudget = DEFAULT_BUDGET,
     *,
-    dist_samples: int = 1000,
-    seed: int = 0,
     shifts: tuple[float, ...] = SHIFTS,
 ) -> list[dict]:
     """One row of metrics per shift."""
@@ -37,7 +38,7 @@ def run(
     scenes = load_scenes(split, "test")
     rows = []
     for d in shifts:
-        r = evaluate_model(model, scenes, dist_samples=dist_samples, seed=seed, shift=d)
+        r = evaluate_model(model, scenes, budget, shift=d)
         rows.append({"shift_m": d, "ade": r.ade, "fde": r.fde, "amd": r.amd, "amv": r.amv,
                      "kde": r.kde})
         print(f"shift {d:+.2f} m: ADE/FDE {r.ade:.3f}/{r.fde:.3f}  AMD/AMV {r.amd:.3f}/"
@@ -49,13 +50,12 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--split", default="zara1", choices=SPLITS)
     p.add_argument("--weights", choices=["ours", "official"], default="ours")
-    p.add_argument("--dist-samples", type=int, default=1000)
-    p.add_argument("--seed", type=int, default=0)
+    add_budget_arguments(p)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", type=Path, default=Path("runs/eval"))
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
-    rows = run(a.split, a.weights, dist_samples=a.dist_samples, seed=a.seed)
+    rows = run(a.split, a.weights, SampleBudget.from_args(a))
     lines = [
         f"Shift experiment, {a.weights} weights, split {a.split} (test part)",
         "",

@@ -16,7 +16,7 @@ def test_official_eth_checkpoint_matches_paper(real_data: None) -> None:
 
     torch.set_num_threads(1)
     model = load_official("eth").model
-    r = ev.evaluate_model(model, load_scenes("eth", "test"), with_distribution=False, seed=0)
+    r = ev.evaluate_model(model, load_scenes("eth", "test"), with_distribution=False)
     assert r.agents == 181
     assert abs(r.ade - 0.66) <= 0.02, r.ade
     assert abs(r.fde - 1.44) <= 0.02 + 0.005, r.fde  # paper rounds to 2 decimals

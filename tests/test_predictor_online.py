@@ -9,6 +9,7 @@ import pytest
 from crowdenv.data import Recording
 from crowdenv.sim.replay import PedestrianReplay
 from predictor.constant_velocity import ConstantVelocityPredictor
+from predictor.evaluation.budget import SampleBudget
 from predictor.evaluation.online import (
     BINS,
     PointMetrics,
@@ -22,6 +23,8 @@ from predictor.evaluation.online import (
 )
 from predictor.history import extrapolate_back, pad_history, truncate_histories
 from predictor.training.data import aug_truncate
+
+NO_DIST = SampleBudget(dist_samples=0)  # best-of-20 ADE/FDE only
 
 
 def test_pad_history_known_answer() -> None:
@@ -94,8 +97,8 @@ def test_online_metrics_known_answer_and_cv_beats_standing() -> None:
     def stand(h: np.ndarray, s: int, rng: np.random.Generator, obs: np.ndarray) -> np.ndarray:
         return np.repeat(h[:, -1][:, None, None, :], 12, 1).repeat(s, 2)
 
-    r_cv = evaluate_online(pts, cv, dist_samples=0)
-    r_st = evaluate_online(pts, stand, dist_samples=0)
+    r_cv = evaluate_online(pts, cv, NO_DIST)
+    r_st = evaluate_online(pts, stand, NO_DIST)
     t = np.arange(1, 13)
     for b in map(str, range(2, 9)):
         assert r_cv[b]["ade"] == pytest.approx(0.0, abs=1e-6)
@@ -106,7 +109,7 @@ def test_online_metrics_known_answer_and_cv_beats_standing() -> None:
     assert r_cv["all"]["count"] == 20
     assert r_cv["all"]["ade"] == pytest.approx(3 * v * t.mean() / 20)
     # with noise the distribution metrics are finite and AMV is the noise's spread
-    noisy = evaluate_online(pts, _cv_sampler(0.3), dist_samples=200, max_components=1)
+    noisy = evaluate_online(pts, _cv_sampler(0.3), SampleBudget(dist_samples=200), max_components=1)
     assert np.isfinite(noisy["all"]["amd"]) and np.isfinite(noisy["all"]["kde"])
     amv_expected = (0.3 * 0.4) ** 2 * np.mean(t**2)  # scene-averaged covariance of x_t
     assert noisy["8"]["amv"] == pytest.approx(amv_expected, rel=0.25)
@@ -117,8 +120,8 @@ def test_repeated_best_of_n_draws_known_answer() -> None:
     pts = points_of_recording(rec)
     noisy = _cv_sampler(0.3)
 
-    one = evaluate_online(pts, noisy, dist_samples=0, seed=3)
-    two = evaluate_online(pts, noisy, dist_samples=0, seed=3, bon_draws=2)
+    one = evaluate_online(pts, noisy, SampleBudget(dist_samples=0, seed=3))
+    two = evaluate_online(pts, noisy, SampleBudget(dist_samples=0, seed=3), bon_draws=2)
     # the draws come one after the other from one generator: the first is the one-draw result
     rng = np.random.default_rng(3)
     d1 = best_of_n(pts.futures, sample_scenes(pts, noisy, 20, rng))
@@ -132,10 +135,14 @@ def test_repeated_best_of_n_draws_known_answer() -> None:
     sel = pts.observed == 8
     assert two["8"]["ade_se"] == pytest.approx(abs(d1[0][sel].mean() - d2[0][sel].mean()) / 2)
     # a noise-free forecaster: every draw is the same, no error
-    still = evaluate_online(pts, _cv_sampler(0.0), dist_samples=0, bon_draws=3)
+    still = evaluate_online(pts, _cv_sampler(0.0), NO_DIST, bon_draws=3)
     assert still["all"]["ade_se"] == 0.0
     with pytest.raises(ValueError, match="bon_draws"):
-        evaluate_online(pts, noisy, dist_samples=0, bon_draws=0)
+        evaluate_online(pts, noisy, NO_DIST, bon_draws=0)
+    with pytest.raises(ValueError, match="bon_samples"):
+        SampleBudget(bon_samples=0)
+    with pytest.raises(ValueError, match="dist_samples"):
+        SampleBudget(dist_samples=-1)
 
 
 def test_compare_bins_known_answer() -> None:

@@ -4,5 +4,7 @@
 * :mod:`predictor.evaluation.online`: the online protocol (every annotation step, the env's
   padding, binned by observed frames);
 * :mod:`predictor.evaluation.online_report`: its tables and plot;
+* :mod:`predictor.evaluation.budget`: the sampling budget both protocols share (numbers of
+  samples, seed) and its CLI flags;
 * :mod:`predictor.evaluation.cli`: ``python -m predictor.evaluate``.
 """

@@ -14,6 +14,7 @@ from pathlib import Path
 import torch
 
 from crowdenv.data.catalog import SPLITS
+from predictor.evaluation import budget
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -44,13 +45,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--models", default=None,
                    help="comma list of ours, official (table1 default ours,official) and cv "
                         "(online default ours,official,cv)")
-    p.add_argument("--bon-samples", type=int, default=20)
     p.add_argument("--bon-draws", type=int, default=1,
                    help="online only: average each point's best-of-N ADE/FDE over this many "
                         "independent draws and report each bin's standard error and ours - CV "
                         "with its z (default 1: one draw, the tables as published)")
-    p.add_argument("--dist-samples", type=int, default=1000, help="0 skips AMD/AMV/KDE")
-    p.add_argument("--seed", type=int, default=0)
+    budget.add_arguments(p)
     p.add_argument("--scene-stride", type=int, default=1,
                    help="AMD/AMV/KDE on every n-th test scene only (default all)")
     p.add_argument("--max-dist-scenes", type=int, default=0,

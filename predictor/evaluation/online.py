@@ -9,7 +9,8 @@ actually observed (1 .. 8, 8 meaning "8 or more"). All points of one step form o
 
 Per model and per bin (and pooled over all bins):
 
-* best-of-``bon_samples`` ADE/FDE [m] averaged over points; with ``bon_draws`` = K > 1,
+* best-of-``bon_samples`` ADE/FDE [m] averaged over points (the numbers of samples and the
+  seed: a :class:`~predictor.evaluation.budget.SampleBudget`); with ``bon_draws`` = K > 1,
   each point's best-of-``bon_samples`` is averaged over K independent draws (a lower-variance
   estimate of the same expectation) and every bin also gets the standard error of its mean
   over the draws (``ade_se``, ``fde_se``: the sampling noise, the data being fixed);
@@ -33,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from crowdenv.data import Recording
+from predictor.evaluation.budget import DEFAULT_BUDGET, SampleBudget
 from predictor.history import OBS_LEN, PRED_LEN, extrapolate_back
 from predictor.metrics import KDE_CLIP
 from predictor.metrics.coverage import DEFAULT_LEVELS
@@ -260,27 +262,25 @@ def aggregate(
 def evaluate_online(
     points: OnlinePoints,
     sample: SampleFn,
+    budget: SampleBudget = DEFAULT_BUDGET,
     *,
-    bon_samples: int = 20,
     bon_draws: int = 1,
-    dist_samples: int = 1000,
-    seed: int = 0,
     max_components: int = 4,
     chunk_agents: int = 2048,
 ) -> dict[str, dict[str, float]]:
     """Per-bin (keys "1" .. "8") and pooled ("all") metrics of one model on ``points``.
 
-    ``bon_draws`` independent best-of-``bon_samples`` draws per point, drawn one after the other
-    from one generator (the first is the ``bon_draws = 1`` result); ADE/FDE are their mean and,
-    for ``bon_draws`` > 1, ``ade_se``/``fde_se`` the standard errors of each bin's mean over the
-    draws (NaN for one draw). ``dist_samples = 0`` skips AMD/AMV/KDE (NaN). Samples for the
-    distribution metrics are drawn in chunks of about ``chunk_agents`` points (memory:
-    A x 12 x S x 2 float32).
+    ``bon_draws`` independent best-of-``budget.bon_samples`` draws per point, drawn one after
+    the other from one generator (the first is the ``bon_draws = 1`` result); ADE/FDE are their
+    mean and, for ``bon_draws`` > 1, ``ade_se``/``fde_se`` the standard errors of each bin's
+    mean over the draws (NaN for one draw). ``budget.dist_samples = 0`` skips AMD/AMV/KDE (NaN).
+    Samples for the distribution metrics are drawn in chunks of about ``chunk_agents`` points
+    (memory: A x 12 x S x 2 float32).
     """
     if bon_draws < 1:
         raise ValueError(f"bon_draws must be >= 1, got {bon_draws}")
-    rng = np.random.default_rng(seed)
-    draws = [best_of_n(points.futures, sample_scenes(points, sample, bon_samples, rng))
+    rng = np.random.default_rng(budget.seed)
+    draws = [best_of_n(points.futures, sample_scenes(points, sample, budget.bon_samples, rng))
              for _ in range(bon_draws)]
     ade_d = np.stack([d[0] for d in draws])  # (K, A) [m]
     fde_d = np.stack([d[1] for d in draws])
@@ -290,8 +290,8 @@ def evaluate_online(
     cov = np.zeros((n, t, 2, 2))
     nll = np.full((n, t), np.nan)
     gauss = np.full((n, t), np.nan)
-    if dist_samples > 0:
-        drng = np.random.default_rng([seed, 1])
+    if budget.dist_samples > 0:
+        drng = np.random.default_rng([budget.seed, 1])
         i = 0
         q = 0
         while i < points.num_scenes:
@@ -299,9 +299,9 @@ def evaluate_online(
             while j < points.num_scenes and points.starts[j + 1] - points.starts[i] <= chunk_agents:
                 j += 1
             a, b = points.starts[i], points.starts[j]
-            s = sample_scenes(points, sample, dist_samples, drng, np.arange(i, j))
+            s = sample_scenes(points, sample, budget.dist_samples, drng, np.arange(i, j))
             md[a:b], cov[a:b], nll[a:b], gauss[a:b] = distribution_metrics(
-                points.futures[a:b], s, seed=seed + q, max_components=max_components
+                points.futures[a:b], s, seed=budget.seed + q, max_components=max_components
             )
             i, q = j, q + 1
     pm = PointMetrics(ade, fde, md, cov, nll, gauss)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from predictor.constant_velocity import ConstantVelocityPredictor
+from predictor.evaluation.budget import SampleBudget
 from predictor.evaluation.online import BINS, compare_bins, evaluate_online, load_points
 
 MODEL_LABELS = {"ours": "ours", "official": "official", "cv": "CV"}
@@ -151,9 +152,7 @@ def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
         for m in models:
             t1 = time.perf_counter()
             all_res[s][m] = evaluate_online(
-                pts, _sampler(m, s, a), bon_samples=a.bon_samples, bon_draws=a.bon_draws,
-                dist_samples=a.dist_samples,
-                seed=a.seed,
+                pts, _sampler(m, s, a), SampleBudget.from_args(a), bon_draws=a.bon_draws
             )
             timing[s][m] = round(time.perf_counter() - t1, 2)
             r = all_res[s][m]["all"]

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from predictor.evaluation.budget import DEFAULT_BUDGET, SampleBudget
 from predictor.inference import Forecaster, load_official, load_pretrained
 from predictor.model import SocialImplicit
 from predictor.windows import SceneSet, load_scenes, prepare_batch
@@ -115,15 +116,14 @@ class SplitResult:
 def evaluate_model(
     model: SocialImplicit,
     scenes: SceneSet,
+    budget: SampleBudget = DEFAULT_BUDGET,
     *,
-    bon_samples: int = 20,
-    dist_samples: int = 1000,
-    seed: int = 0,
     shift: float = 0.0,
     with_distribution: bool = True,
     scene_stride: int = 1,
 ) -> SplitResult:
-    """Best-of-``bon_samples`` ADE/FDE and AMD/AMV/KDE from ``dist_samples`` samples.
+    """Best-of-``budget.bon_samples`` ADE/FDE and AMD/AMV/KDE from ``budget.dist_samples``
+    samples, seeded by ``budget.seed``.
 
     ``shift`` [m] is added to every sample's x and y (the paper's shift experiment,
     ``experiments/shift_sensitivity.py``);
@@ -133,7 +133,7 @@ def evaluate_model(
     t0 = time.perf_counter()
     ade_sum = fde_sum = 0.0
     agents = 0
-    for gt, smp, m in iter_samples(model, scenes, bon_samples, seed=seed):
+    for gt, smp, m in iter_samples(model, scenes, budget.bon_samples, seed=budget.seed):
         a, f = bon(gt, smp + shift, mask=m)
         n = int(m.sum())
         ade_sum += a * n
@@ -141,14 +141,14 @@ def evaluate_model(
         agents += n
     amd = amv = kd = math.nan
     n_scenes = 0
-    if with_distribution and dist_samples > 0:
+    if with_distribution and budget.dist_samples > 0:
         amds, amvs, kdes = [], [], []
         for q, (gt, smp, m) in enumerate(
-            iter_samples(model, scenes, dist_samples, seed=seed + 1, max_agents=64,
+            iter_samples(model, scenes, budget.dist_samples, seed=budget.seed + 1, max_agents=64,
                          scene_stride=scene_stride)
         ):
             d_amd, d_amv, d_kde = scene_dist(gt, smp + shift * m[:, None, :, None, None], m,
-                                             seed + q)
+                                             budget.seed + q)
             amds.append(d_amd)
             amvs.append(d_amv)
             kdes.append(d_kde)
@@ -234,10 +234,7 @@ def run_table1(a: argparse.Namespace, splits: list[str]) -> dict:
                 d.setdefault("scene_stride", stride)
                 print(f"{name:8s} {s:6s} (cached {cache.name})")
             else:
-                r = evaluate_model(
-                    model, scenes, bon_samples=a.bon_samples,
-                    dist_samples=a.dist_samples, seed=a.seed, scene_stride=stride,
-                )
+                r = evaluate_model(model, scenes, SampleBudget.from_args(a), scene_stride=stride)
                 d = {**dict(zip(KEYS, r.row(), strict=True)), "agents": r.agents,
                      "scenes": r.scenes, "scene_stride": stride, "test_scenes": len(scenes),
                      "seconds": round(r.seconds, 1), "zones": model.zones}

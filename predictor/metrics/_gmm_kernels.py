@@ -28,6 +28,17 @@ _LOG_CHUNK = 64  # samples whose (<= max_components) likelihood totals are multi
 # centring and moments
 
 
+@njit(cache=True, error_model="numpy")
+def _put_sums(out: np.ndarray, a: float, b: float, c: float, sx: float, sy: float, n: float) -> None:
+    """out (6,) = the feature sums of (x^2, xy, y^2, x, y, 1), in that order."""
+    out[0] = a
+    out[1] = b
+    out[2] = c
+    out[3] = sx
+    out[4] = sy
+    out[5] = n
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def centre(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Point sets (R, S, 2) [m] -> centred coordinates x, y (R, S) [m], their offsets (R, 2)
@@ -58,12 +69,7 @@ def centre(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
             sy += y
         offset[r, 0] = mx
         offset[r, 1] = my
-        fsum[r, 0] = a
-        fsum[r, 1] = b
-        fsum[r, 2] = c
-        fsum[r, 3] = sx
-        fsum[r, 4] = sy
-        fsum[r, 5] = s
+        _put_sums(fsum[r], a, b, c, sx, sy, s)
     return px, py, offset, fsum
 
 
@@ -174,6 +180,15 @@ def _assign(x: np.ndarray, y: np.ndarray, centres: np.ndarray, lab: np.ndarray, 
                 lab[i] = j
 
 
+@njit(cache=True, error_model="numpy")
+def _same_labels(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether the label arrays a and b (S,) are equal."""
+    for i in range(a.size):
+        if a[i] != b[i]:
+            return False
+    return True
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _cluster_sums(x: np.ndarray, y: np.ndarray, lab: np.ndarray, sums: np.ndarray) -> None:
     """sums (k, 3): per cluster sum of x [m], sum of y [m] and the count."""
@@ -187,14 +202,6 @@ def _cluster_sums(x: np.ndarray, y: np.ndarray, lab: np.ndarray, sums: np.ndarra
         sums[j, 0] = sx
         sums[j, 1] = sy
         sums[j, 2] = n
-
-
-@njit(cache=True, error_model="numpy")
-def _same_labels(a: np.ndarray, b: np.ndarray) -> bool:
-    for i in range(a.size):
-        if a[i] != b[i]:
-            return False
-    return True
 
 
 @njit(cache=True, error_model="numpy")
@@ -243,37 +250,51 @@ def _lloyd(
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
-def _label_stats(x: np.ndarray, y: np.ndarray, lab: np.ndarray, stats: np.ndarray) -> None:
-    """stats (k, 6) of the hard assignment ``lab``."""
-    for j in range(stats.shape[0]):
+def _weighted_stats(x: np.ndarray, y: np.ndarray, r: np.ndarray, stats: np.ndarray) -> None:
+    """stats (k, 6): per component j the sums over the samples i of r_ji (x_i^2, x_i y_i,
+    y_i^2, x_i, y_i, 1), for the weights r (k, S) (responsibilities, or 0/1 memberships)."""
+    for j in range(r.shape[0]):
         a = b = c = sx = sy = n = 0.0
         for i in range(x.size):
-            m = 1.0 if lab[i] == j else 0.0
-            mx = m * x[i]
-            my = m * y[i]
-            a += mx * x[i]
-            b += mx * y[i]
-            c += my * y[i]
-            sx += mx
-            sy += my
-            n += m
-        stats[j, 0] = a
-        stats[j, 1] = b
-        stats[j, 2] = c
-        stats[j, 3] = sx
-        stats[j, 4] = sy
-        stats[j, 5] = n
+            rx = r[j, i] * x[i]
+            ry = r[j, i] * y[i]
+            a += rx * x[i]
+            b += rx * y[i]
+            c += ry * y[i]
+            sx += rx
+            sy += ry
+            n += r[j, i]
+        _put_sums(stats[j], a, b, c, sx, sy, n)
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def _label_stats(
+    x: np.ndarray, y: np.ndarray, lab: np.ndarray, member: np.ndarray, stats: np.ndarray
+) -> None:
+    """stats (k, 6) of the hard assignment ``lab``; ``member`` (k, S) is overwritten with the
+    0/1 memberships."""
+    for j in range(member.shape[0]):
+        for i in range(x.size):
+            member[j, i] = 1.0 if lab[i] == j else 0.0
+    _weighted_stats(x, y, member, stats)
+
+
+@njit(cache=True, error_model="numpy")
+def _total_count(stats: np.ndarray) -> float:
+    """The sum over the components of their counts stats[j, 5] + 10 eps (the count each M-step
+    uses, as scikit-learn's)."""
+    total = 0.0
+    for j in range(stats.shape[0]):
+        total += stats[j, 5] + 10.0 * _EPS
+    return total
 
 
 @njit(cache=True, error_model="numpy")
 def _log_weights(stats: np.ndarray, reg: float, w: np.ndarray) -> None:
     """w (k, 6) such that w_j . (x^2, xy, y^2, x, y, 1) = log(pi_j N(x | mu_j, Sigma_j)), for the
     M-step on ``stats`` (as ``gmm._weights_matrix``)."""
-    k = stats.shape[0]
-    total = 0.0
-    for j in range(k):
-        total += stats[j, 5] + 10.0 * _EPS
-    for j in range(k):
+    total = _total_count(stats)
+    for j in range(stats.shape[0]):
         nk = stats[j, 5] + 10.0 * _EPS
         inv = 1.0 / nk
         mx = stats[j, 3] * inv
@@ -347,28 +368,15 @@ def _log_likelihood(top: np.ndarray, tot: np.ndarray) -> float:
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _m_step_stats(x: np.ndarray, y: np.ndarray, e: np.ndarray, tot: np.ndarray, stats: np.ndarray) -> None:
-    """stats (k, 6) weighted by the responsibilities e_ji / tot_i (``tot`` is overwritten)."""
+    """stats (k, 6) weighted by the responsibilities e_ji / tot_i (``e`` is normalised in place
+    to them, ``tot`` overwritten)."""
     s = x.size
     for i in range(s):
         tot[i] = 1.0 / tot[i]
     for j in range(e.shape[0]):
-        a = b = c = sx = sy = n = 0.0
         for i in range(s):
-            r = e[j, i] * tot[i]
-            rx = r * x[i]
-            ry = r * y[i]
-            a += rx * x[i]
-            b += rx * y[i]
-            c += ry * y[i]
-            sx += rx
-            sy += ry
-            n += r
-        stats[j, 0] = a
-        stats[j, 1] = b
-        stats[j, 2] = c
-        stats[j, 3] = sx
-        stats[j, 4] = sy
-        stats[j, 5] = n
+            e[j, i] = e[j, i] * tot[i]
+    _weighted_stats(x, y, e, stats)
 
 
 @njit(cache=True, error_model="numpy")
@@ -421,11 +429,8 @@ def _em(
 @njit(cache=True, error_model="numpy")
 def _theta(stats: np.ndarray, reg: float, out: np.ndarray) -> None:
     """out (k, 6): weight, mean x, mean y [m], cov xx, xy, yy [m^2] (as ``gmm._theta_from_stats``)."""
-    k = stats.shape[0]
-    total = 0.0
-    for j in range(k):
-        total += stats[j, 5] + 10.0 * _EPS
-    for j in range(k):
+    total = _total_count(stats)
+    for j in range(stats.shape[0]):
         nk = stats[j, 5] + 10.0 * _EPS
         mx = stats[j, 3] / nk
         my = stats[j, 4] / nk
@@ -492,7 +497,7 @@ def fit_components(
                 tg[c, t] = targets[c, q, t]
         _kmeans_plusplus(x, y, xx, first[q], tg, centres, closest, cand, cum)
         _lloyd(x, y, centres, km_max_iter, km_tol[q], lab, old, best, sums)
-        _label_stats(x, y, lab, hard)
+        _label_stats(x, y, lab, d, hard)
         valid = True
         for j in range(k):
             valid = valid and hard[j, 5] > 0.0

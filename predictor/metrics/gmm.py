@@ -481,6 +481,18 @@ def _nearest(scores: np.ndarray) -> np.ndarray:
     return lab
 
 
+def _drop_finished(
+    live: np.ndarray, rows: tuple[np.ndarray, ...]
+) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """The mask ``live`` (R,) of the rows still iterating and the per-row arrays ``rows``
+    (leading axis R), with the finished rows dropped once they are half of the batch or more
+    (then the mask is all True); unchanged before that."""
+    n_live = int(live.sum())
+    if 2 * n_live > live.size:
+        return live, rows
+    return np.ones(n_live, dtype=bool), tuple(a[live] for a in rows)
+
+
 def _kmeans(data: _Data, centres: np.ndarray, max_iter: int, rel_tol: float) -> np.ndarray:
     """Lloyd iterations from ``centres`` (R, K, 2); labels (R, S) int8 as scikit-learn's KMeans.
 
@@ -521,13 +533,9 @@ def _kmeans(data: _Data, centres: np.ndarray, max_iter: int, rel_tol: float) -> 
             lab[loose] = labels_for(ca[loose], xt[loose])
         out[idx[fin]] = lab[fin]
         live &= ~fin
-        n_live = int(live.sum())
-        if n_live == 0:
+        if not live.any():
             break
-        if 2 * n_live <= live.size:  # drop finished rows once they are half of the batch
-            idx, ca, old, tol = idx[live], ca[live], old[live], tol[live]
-            xt, xa = xt[live], xa[live]
-            live = np.ones(n_live, dtype=bool)
+        live, (idx, ca, old, tol, xt, xa) = _drop_finished(live, (idx, ca, old, tol, xt, xa))
     return out
 
 
@@ -555,11 +563,7 @@ def _em(
         out[idx[fin]] = st[fin]
         conv[idx[fin]] = met[fin]
         live &= ~fin
-        n_live = int(live.sum())
-        if n_live == 0:
+        if not live.any():
             break
-        if 2 * n_live <= live.size:  # drop finished rows once they are half of the batch
-            idx, st, prev = idx[live], st[live], prev[live]
-            f, ft, fsum = f[live], ft[live], fsum[live]
-            live = np.ones(n_live, dtype=bool)
+        live, (idx, st, prev, f, ft, fsum) = _drop_finished(live, (idx, st, prev, f, ft, fsum))
     return out, conv

@@ -45,6 +45,7 @@ import numpy as np
 import torch
 
 from crowdenv.data.catalog import SPLITS
+from predictor.evaluation.budget import SampleBudget
 from predictor.evaluation.online import OnlinePoints, evaluate_online, load_points
 from predictor.history import DT
 from predictor.inference import LEGACY_META_KEYS, Forecaster, load_pretrained
@@ -129,12 +130,12 @@ def calibrate_noise(
         row: dict[str, float] = {"factor": f}
         scores = []
         if on in ("windows", "both"):
-            r = evaluate_model(model, val_set, seed=seed, scene_stride=stride)
+            r = evaluate_model(model, val_set, SampleBudget(seed=seed), scene_stride=stride)
             w = 0.5 * (r.amd + r.amv) + 0.5 * (r.ade + r.fde)
             row.update(ade=r.ade, fde=r.fde, amd=r.amd, amv=r.amv, kde=r.kde, windows_score=w)
             scores.append(w)
         if on in ("online", "both"):
-            o = evaluate_online(online_sub, Forecaster(model).predict, seed=seed)["all"]
+            o = evaluate_online(online_sub, Forecaster(model).predict, SampleBudget(seed=seed))["all"]
             w = objective(o)
             row.update({f"online_{k}": o[k] for k in ("ade", "fde", "amd", "amv", "kde")},
                        online_score=w)
@@ -186,7 +187,7 @@ def calibrate_observed_noise(
     rows = []
     for f in factors:
         fc.observed_noise = np.array([f] * (t_obs - 1) + [1.0])
-        r = evaluate_online(pts, fc.predict, seed=seed)
+        r = evaluate_online(pts, fc.predict, SampleBudget(seed=seed))
         row = {"factor": f, **_bin_objectives(r, t_obs)}
         rows.append(row)
         print(f"observed-noise x{f:g}: " + " ".join(
@@ -222,7 +223,7 @@ def calibrate_recentre_velocity_noise(
         for base in bases:
             for k in per_speed:
                 fc.velocity_noise = np.array([[base, k]] * (t_obs - 1) + [[0.0, 0.0]])
-                r = evaluate_online(pts, fc.predict, seed=seed)
+                r = evaluate_online(pts, fc.predict, SampleBudget(seed=seed))
                 row = {"base": base, "per_speed": k, **({} if w is None else {"recentre_weight": w}),
                        **_bin_objectives(r, t_obs)}
                 rows.append(row)
@@ -317,7 +318,7 @@ def calibrate_short_history_accuracy(
     cv_fn = ConstantVelocityPredictor().predict  # a SampleFn: it accepts the observed counts
 
     def accuracy(fn: Callable) -> dict:
-        return evaluate_online(points, fn, dist_samples=0, bon_draws=draws, seed=seed)
+        return evaluate_online(points, fn, SampleBudget(dist_samples=0, seed=seed), bon_draws=draws)
 
     fc = forecaster
     entry = (fc.recentre_weight, fc.velocity_noise)  # restored if nothing is adopted
@@ -339,11 +340,11 @@ def calibrate_short_history_accuracy(
     amd: dict = {}
     if better:  # the AMD check: only for a candidate that would be adopted
         sub = _every_nth(points, amd_scenes)
-        amd["cv"] = evaluate_online(sub, cv_fn, seed=seed)["all"]["amd"]
+        amd["cv"] = evaluate_online(sub, cv_fn, SampleBudget(seed=seed))["all"]["amd"]
         fc.recentre_weight, fc.velocity_noise = entry
-        amd["entry"] = evaluate_online(sub, fc.predict, seed=seed)["all"]["amd"]
+        amd["entry"] = evaluate_online(sub, fc.predict, SampleBudget(seed=seed))["all"]["amd"]
         _set_short(fc, weight, noise, best["recentre_weight"], best["base"], best["per_speed"])
-        amd["candidate"] = evaluate_online(sub, fc.predict, seed=seed)["all"]["amd"]
+        amd["candidate"] = evaluate_online(sub, fc.predict, SampleBudget(seed=seed))["all"]["amd"]
         print(f"short histories: pooled val AMD CV {amd['cv']:.3f}, the forecaster's "
               f"{amd['entry']:.3f}, the candidate's {amd['candidate']:.3f}", flush=True)
     keeps_amd = not amd or not amd["entry"] < amd["cv"] or amd["candidate"] < amd["cv"]
@@ -394,7 +395,7 @@ def calibrate_full_history_spread(
     from predictor.constant_velocity import ConstantVelocityPredictor
 
     pts = _every_nth(points, target_scenes)
-    ref = evaluate_online(pts, ConstantVelocityPredictor().predict, seed=seed)
+    ref = evaluate_online(pts, ConstantVelocityPredictor().predict, SampleBudget(seed=seed))
     fc = forecaster
     factor = np.array(fc.observed_noise, dtype=np.float64)
     weight, noise = _settings(fc)
@@ -405,7 +406,7 @@ def calibrate_full_history_spread(
         weight[-1], factor[-1], noise[-1] = w, f, (base, k)
         fc.recentre_weight, fc.observed_noise, fc.velocity_noise = (
             weight.copy(), factor.copy(), noise.copy())
-        r = evaluate_online(pts, fc.predict, seed=seed)
+        r = evaluate_online(pts, fc.predict, SampleBudget(seed=seed))
         worst, ratios = full_ratio_objective(r, ref)
         rows.append({"recentre_weight": w, "noise": f, "base": base, "per_speed": k,
                      "objective": worst, "ratio_sum": float(sum(ratios.values())),
@@ -442,7 +443,7 @@ def full_history_rows(
     from predictor.constant_velocity import ConstantVelocityPredictor
 
     pts = _every_nth(points, target_scenes)
-    ref = evaluate_online(pts, ConstantVelocityPredictor().predict, seed=seed)
+    ref = evaluate_online(pts, ConstantVelocityPredictor().predict, SampleBudget(seed=seed))
     fc = forecaster
     entry = (fc.recentre_weight, fc.velocity_noise)
     weight, noise = _settings(fc)
@@ -451,7 +452,7 @@ def full_history_rows(
         for w, base, k in settings:
             weight[-1], noise[-1] = w, (base, k)
             fc.recentre_weight, fc.velocity_noise = weight.copy(), noise.copy()
-            r = evaluate_online(pts, fc.predict, seed=seed)
+            r = evaluate_online(pts, fc.predict, SampleBudget(seed=seed))
             _, ratios = full_ratio_objective(r, ref)
             rows.append({"recentre_weight": float(w), "base": float(base), "per_speed": float(k),
                          **{f"ratio_{m}": float(v) for m, v in ratios.items()}, **_full_summary(r)})

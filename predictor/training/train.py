@@ -130,6 +130,7 @@ def validate_online(
     """Pooled best-of-20 ADE/FDE [m] of the online protocol (:mod:`predictor.evaluation.online`) on
     ``points`` (the val part) at the best of the noise-scale ``factors`` (by (ADE+FDE)/2), the
     factor, and the mean ADE/FDE of the bins with 2..7 observed frames there."""
+    from predictor.evaluation.budget import SampleBudget
     from predictor.evaluation.online import evaluate_online
     from predictor.inference import Forecaster
 
@@ -138,8 +139,8 @@ def validate_online(
     try:
         for f in factors:
             scale_noise(model, base, f)
-            r = evaluate_online(points, Forecaster(model).predict, dist_samples=0,  # type: ignore[arg-type]
-                                seed=seed)
+            r = evaluate_online(points, Forecaster(model).predict,  # type: ignore[arg-type]
+                                SampleBudget(dist_samples=0, seed=seed))
             if best and r["all"]["ade"] + r["all"]["fde"] >= best["ade"] + best["fde"]:
                 continue
             short = [r[str(b)] for b in range(2, 8) if r[str(b)]["count"]]
