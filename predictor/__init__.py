@@ -29,15 +29,13 @@ from __future__ import annotations
 
 from typing import Any
 
-_LAZY = {
-    "SocialImplicit": "predictor.model",
-    "Forecaster": "predictor.inference",
-    "load_pretrained": "predictor.inference",
-    "load_official": "predictor.inference",
-    "predict_samples": "predictor.inference",
-    "ConstantVelocityPredictor": "predictor.constant_velocity",
-    "StaticPredictor": "predictor.constant_velocity",
+#: module -> the public names it defines (imported on first access)
+_LAZY_MODULES = {
+    "predictor.model": ("SocialImplicit",),
+    "predictor.inference": ("Forecaster", "load_pretrained", "load_official", "predict_samples"),
+    "predictor.constant_velocity": ("ConstantVelocityPredictor", "StaticPredictor"),
 }
+_LAZY = {name: module for module, names in _LAZY_MODULES.items() for name in names}
 
 __all__ = sorted(_LAZY)
 

@@ -68,10 +68,8 @@ class GroundTruthForecaster:
     def __init__(self, horizon: int = 12) -> None:
         self.horizon = horizon
 
-    def predict(
-        self, histories: np.ndarray, num_samples: int, rng: np.random.Generator,
-        observed: np.ndarray | None = None,
-    ) -> np.ndarray:
+    def predict(self, *args: Any, **kwargs: Any) -> np.ndarray:
+        """Not available: the oracle needs the replay (:meth:`from_replay`), not histories."""
         raise TypeError("GroundTruthForecaster needs the replay: call from_replay(replay, columns, k, S)")
 
     def from_replay(
