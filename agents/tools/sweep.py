@@ -8,7 +8,7 @@ Every trial trains with ``agents/train_ppo.py`` (any of its options can be added
 passed on to every trial, e.g. ``--eval-freq 40000``) and is then evaluated on the benchmark's
 episodes (``agents/evaluate.py``: episode i = ``reset(seed=table_seed + i)`` on the evaluation
 windows, ``--table-episodes`` of them), in its own folder ``<out>/trials/<scene>_<predictor>_seed<seed>/``.
-The baselines (goal-seeking, ORCA) are evaluated on the same episodes of every scene
+The baselines (goal seeking, ORCA, stand still) are evaluated on the same episodes of every scene
 (``<out>/baselines/``). Each trial is a Ray task declaring ``--n-envs`` CPUs (default 1: one env
 process per trial, so a 2-CPU machine runs two trials at once); each baseline one CPU.
 
@@ -62,7 +62,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, list[
     ap.add_argument("--table-seed", type=int, default=None, help="episode i uses table_seed + i (default 0)")
     ap.add_argument("--baselines", nargs="*", default=None,
                     help="baselines and planners evaluated per scene (agents/evaluate.py specs such as "
-                    "goal, orca, mpc:social_implicit; default goal orca)")
+                    "goal, orca, mpc:social_implicit; default " + " ".join(BASELINES) + ")")
     ap.add_argument("--out", type=Path, default=RUNS_DIR / "sweep", help="sweep folder")
     ap.add_argument("--address", default=None, help="running Ray cluster: 'auto' or 'ray://host:port'")
     ap.add_argument("--num-cpus", type=int, default=None, help="local Ray's CPUs (default: all)")
