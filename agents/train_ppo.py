@@ -1,12 +1,14 @@
 """Train a PPO robot policy (stable-baselines3 ``MultiInputPolicy``) on a CrowdNav env.
 
-    python agents/train_ppo.py                                   # ETH, default budget
-    python agents/train_ppo.py --predictor none --timesteps 1000000 --seed 1
+    python agents/train_ppo.py                                   # ETH, its recipe (planner_scored)
+    python agents/train_ppo.py --recipe behaviour_cloning --predictor none --seed 1
 
-Hyperparameters come from ``agents/hyperparams/ppo.yml`` (keyed by env id, ``default`` merged
-underneath). The run folder (``--out``, default ``runs/ppo/<env>_<predictor>_seed<seed>``) gets:
+Hyperparameters come from ``agents/hyperparams/ppo.yml`` (keyed by env id: ``default``, then the
+env id's recipe or ``--recipe``, then the env id's own settings). The run folder (``--out``,
+default ``runs/ppo/<env>_<predictor>_seed<seed>``) gets:
 
-* ``config.yml``: resolved hyperparameters, CLI arguments, seed, observation pipeline, env config;
+* ``config.yml``: the recipe's name, resolved hyperparameters, CLI arguments, seed, observation
+  pipeline, env config;
 * ``evaluations.csv``: one row per periodic evaluation on the scenario's *evaluation* windows
   (fixed episode seeds, deterministic actions);
 * ``best_model.zip`` (highest evaluation success rate, fewer collisions breaking ties),
@@ -58,8 +60,9 @@ from crowdenv.envs.config import SOCIAL_IMPLICIT_TYPES
 HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
 EVAL_SEED = 1_000_000  # evaluation-callback episode seeds (disjoint from evaluate.py's 0..N-1)
 # keys of the hyperparameter file that are not PPO constructor arguments
-RUN_KEYS = ("n_timesteps", "n_envs", "policy", "eval_freq", "n_eval_episodes", "pretrain", "critic_warmup",
-            "residual", "residual_log_std", "actions", "planner_costs", "scored_fan")
+RUN_KEYS = ("recipe", "n_timesteps", "n_envs", "policy", "eval_freq", "n_eval_episodes", "pretrain",
+            "critic_warmup", "residual", "residual_log_std", "actions", "planner_costs", "scored_fan",
+            "planner")
 #: ``policy_kwargs.features_extractor`` names -> SB3 features extractor classes
 FEATURES_EXTRACTORS = {"pedestrian_encoder": "agents.encoder:PedestrianEncoder", "flatten": None}
 SCORED_POLICY = "agents.scored_fan:PlannerScoredFanPolicy"  #: the policy class of ``planner_costs``
@@ -73,18 +76,35 @@ def _import(target: str) -> Any:
     return getattr(importlib.import_module(module), attr)
 
 
-def load_hyperparams(env_id: str, path: Path = HYPERPARAMS) -> dict[str, Any]:
-    """``default`` with the env id's entry merged on top (one level deep for dicts)."""
+def load_hyperparams(env_id: str, path: Path = HYPERPARAMS, recipe: str | None = None) -> dict[str, Any]:
+    """The settings of ``recipe`` (default: the env id's ``recipe``) for ``env_id``: ``default``,
+    then ``recipes.<recipe>``, then the env id's entry (its plain keys, then its mapping named
+    after the recipe); dicts merge one level deep. ``recipe`` in the result names the recipe."""
     table = load_yaml(path)
     if not isinstance(table, dict) or "default" not in table:
         raise ValueError(f"{path}: expected a mapping with a 'default' entry")
-    params = dict(table["default"])
-    for key, value in (table.get(env_id.split(":")[-1]) or {}).items():
-        if isinstance(value, dict) and isinstance(params.get(key), dict):
-            params[key] = {**params[key], **value}
-        else:
-            params[key] = value
+    recipes = table.get("recipes") or {}
+    entry = dict(table.get(env_id.split(":")[-1]) or {})
+    name = recipe or entry.get("recipe") or table["default"].get("recipe")
+    if name not in recipes:
+        raise ValueError(f"{path}: no recipe {name!r} under 'recipes' (known: {sorted(recipes)})")
+    scene_only = {k: v for k, v in entry.items() if k not in recipes}
+    params: dict[str, Any] = {}
+    for layer in (table["default"], recipes[name] or {}, scene_only, entry.get(name) or {}):
+        params = _merge_one_level(params, layer)
+    params["recipe"] = name
     return params
+
+
+def _merge_one_level(base: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``new`` on top; a dict value merges onto ``base``'s dict of the same key."""
+    out = dict(base)
+    for key, value in new.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = {**out[key], **value}
+        else:
+            out[key] = value
+    return out
 
 
 def override_hyperparams(hp: dict[str, Any], items: list[str] | None) -> dict[str, Any]:
@@ -202,6 +222,9 @@ def default_predictor(scene: str) -> str:
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--env", default="CrowdNav-ETH-v0", help="registered env id")
+    ap.add_argument("--recipe", default=None,
+                    help="a recipe of --hyperparams' 'recipes' (default: the env id's, e.g. ETH's "
+                    "planner_scored; behaviour_cloning: continuous velocities, the MPC cloned first)")
     ap.add_argument("--timesteps", type=int, default=None, help="env steps (default: ppo.yml)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n-envs", type=int, default=None, help="envs (default: one per core; see --vec-env)")
@@ -286,6 +309,68 @@ class Tee:
         self.file.flush()
 
 
+@dataclasses.dataclass(frozen=True)
+class RunSettings:
+    """What a run trains, resolved from ``ppo.yml`` and the flags (:func:`resolve_run`)."""
+
+    env_id: str
+    hp: dict[str, Any]  #: the recipe's settings with ``--hp-set`` on top (``hp["recipe"]``: its name)
+    timesteps: int  #: PPO env steps after the warm start
+    n_envs: int
+    eval_freq: int  #: env steps, all envs together, between evaluations
+    eval_episodes: int
+    residual: bool
+    actions: str
+    planner_costs: bool
+    pipeline: dict[str, Any]
+    memo: bool
+    pretrain: PretrainConfig | None  #: ``None``: no warm start
+    warm: bool  #: the policy starts as something better than random (a warm start or the planner)
+    critic_warmup: int  #: PPO rollouts with the actor frozen
+
+
+def resolve_run(args: argparse.Namespace) -> RunSettings:
+    """The settings of a run from parsed flags, without building an env or a model; resolves
+    ``args.predictor`` ``auto`` in place. Every default comes from ``--hyperparams``."""
+    env_id = args.env.split(":")[-1]
+    scene_of(env_id)
+    hp = override_hyperparams(load_hyperparams(env_id, args.hyperparams, args.recipe), args.hp_set)
+    if args.predictor == "auto":
+        args.predictor = default_predictor(scene_of(env_id))
+    if args.forecaster_weights is not None and args.predictor != "social_implicit":
+        raise SystemExit(f"--forecaster-weights: only --predictor social_implicit loads a weights file "
+                         f"(got --predictor {args.predictor})")
+    residual = args.residual == "on" or (args.residual == "auto" and bool(hp.get("residual", False)))
+    actions = str(hp.get("actions", "continuous")) if args.actions == "auto" else args.actions
+    planner_costs = args.planner_costs == "on" or (
+        args.planner_costs == "auto" and bool(hp.get("planner_costs", False)))
+    pipeline = pipeline_for(args.predictor, residual=residual, actions=actions, planner_costs=planner_costs,
+                            planner=planner_settings(hp, args.planner_set))
+    # a planner-scored policy starts as its planner: no warm start unless asked for (--pretrain bc)
+    skip_pretrain = args.init_from is not None or (planner_costs and args.pretrain == "auto")
+    pretrain_cfg = None if skip_pretrain else pretrain_config(hp, args)
+    # residual and planner-scored policies start as the planner: warm without a warm start
+    warm = pretrain_cfg is not None or args.init_from is not None or residual or planner_costs
+    return RunSettings(
+        env_id=env_id,
+        hp=hp,
+        timesteps=int(args.timesteps if args.timesteps is not None else hp["n_timesteps"]),
+        n_envs=int(args.n_envs if args.n_envs is not None else hp["n_envs"]) or (os.cpu_count() or 1),
+        eval_freq=int(args.eval_freq if args.eval_freq is not None else hp["eval_freq"]),
+        eval_episodes=int(args.eval_episodes if args.eval_episodes is not None else hp["n_eval_episodes"]),
+        residual=residual,
+        actions=actions,
+        planner_costs=planner_costs,
+        pipeline=pipeline,
+        memo=args.memo_forecasts == "on" or (
+            args.memo_forecasts == "auto" and args.predictor in SOCIAL_IMPLICIT_TYPES),
+        pretrain=pretrain_cfg,
+        warm=warm,
+        critic_warmup=int(args.critic_warmup if args.critic_warmup is not None
+                          else hp.get("critic_warmup", 0)) if warm else 0,
+    )
+
+
 def main(argv: list[str] | None = None) -> Path:
     args = parse_args(argv)
     import torch
@@ -297,48 +382,25 @@ def main(argv: list[str] | None = None) -> Path:
 
     from agents.callbacks import EvalOnWindows
 
-    env_id = args.env.split(":")[-1]
-    scene_of(env_id)
-    hp = override_hyperparams(load_hyperparams(env_id, args.hyperparams), args.hp_set)
-    if args.predictor == "auto":
-        args.predictor = default_predictor(scene_of(env_id))
-    if args.forecaster_weights is not None and args.predictor != "social_implicit":
-        raise SystemExit(f"--forecaster-weights: only --predictor social_implicit loads a weights file "
-                         f"(got --predictor {args.predictor})")
-    timesteps = int(args.timesteps if args.timesteps is not None else hp["n_timesteps"])
-    n_envs = int(args.n_envs if args.n_envs is not None else hp["n_envs"]) or (os.cpu_count() or 1)
-    eval_freq = int(args.eval_freq if args.eval_freq is not None else hp["eval_freq"])
-    eval_episodes = int(args.eval_episodes if args.eval_episodes is not None else hp["n_eval_episodes"])
+    run = resolve_run(args)
+    env_id, hp, pipeline, pretrain_cfg = run.env_id, run.hp, run.pipeline, run.pretrain
+    timesteps, n_envs, eval_freq, eval_episodes = run.timesteps, run.n_envs, run.eval_freq, run.eval_episodes
+    residual, planner_costs, memo, warm, critic_warmup = (run.residual, run.planner_costs, run.memo,
+                                                          run.warm, run.critic_warmup)
     out = args.out or RUNS_DIR / "ppo" / f"{env_id}_{args.predictor}_seed{args.seed}"
     out.mkdir(parents=True, exist_ok=True)
     log = Tee(out / "train_log")
-
-    residual = args.residual == "on" or (args.residual == "auto" and bool(hp.get("residual", False)))
-    actions = str(hp.get("actions", "continuous")) if args.actions == "auto" else args.actions
-    planner_costs = args.planner_costs == "on" or (
-        args.planner_costs == "auto" and bool(hp.get("planner_costs", False)))
-    pipeline = pipeline_for(args.predictor, residual=residual, actions=actions, planner_costs=planner_costs,
-                            planner=parse_planner_set(args.planner_set))
-    memo = args.memo_forecasts == "on" or (
-        args.memo_forecasts == "auto" and args.predictor in SOCIAL_IMPLICIT_TYPES
-    )
     probe = make_env(env_id, pipeline)
     env_config = _plain(probe.unwrapped.cfg)
     probe.close()
     ppo_kwargs = {k: v for k, v in hp.items() if k not in RUN_KEYS}
-    # a planner-scored policy starts as its planner: no warm start unless asked for (--pretrain bc)
-    skip_pretrain = args.init_from is not None or (planner_costs and args.pretrain == "auto")
-    pretrain_cfg = None if skip_pretrain else pretrain_config(hp, args)
     env_set = parse_dotted_set(args.env_set)
     hard_seeds = load_hard_seeds(args.hard_starts) if args.hard_starts is not None else None
     if not 0.0 <= args.hard_share <= 1.0:
         raise SystemExit(f"--hard-share must be in [0, 1], got {args.hard_share}")
-    # residual and planner-scored policies start as the planner: warm without a warm start
-    warm = pretrain_cfg is not None or args.init_from is not None or residual or planner_costs
-    critic_warmup = int(args.critic_warmup if args.critic_warmup is not None
-                        else hp.get("critic_warmup", 0)) if warm else 0
     config = {
         "algo": "ppo",
+        "recipe": hp["recipe"],
         "env_id": env_id,
         "scene": scene_of(env_id),
         "seed": args.seed,
@@ -463,6 +525,16 @@ def main(argv: list[str] | None = None) -> Path:
 
     plot_run(out, f"{env_id}, predictor {args.predictor}, seed {args.seed}")
     return out
+
+
+def planner_settings(hp: dict[str, Any], items: list[str] | None) -> dict[str, Any]:
+    """The pipeline's MPC settings: ``ppo.yml``'s ``planner`` with the ``--planner-set`` items on
+    top; a clear error naming a setting that :func:`agents.planners.mpc_params` refuses."""
+    from agents.planners import mpc_params
+
+    settings = {**(hp.get("planner") or {}), **parse_planner_set(items)}
+    mpc_params(settings, "hyperparameter planner")
+    return settings
 
 
 def scored_fan_settings(hp: dict[str, Any], pipeline: dict[str, Any]) -> dict[str, Any]:

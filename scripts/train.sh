@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Set up (if needed) and run the main job: PPO on CrowdNav-ETH-v0 with the default budget.
-# Extra arguments go to agents/train_ppo.py.
+# Set up (if needed) and run the main job: PPO on CrowdNav-ETH-v0 with the recipe that
+# agents/hyperparams/ppo.yml names for it (planner_scored), into runs/ppo/CrowdNav-ETH-v0_social_implicit_seed0.
+# Extra arguments go to agents/train_ppo.py (e.g. --recipe behaviour_cloning, --seed 1).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh none  # the package alone: the tests' extras are not needed here

@@ -1,7 +1,10 @@
-# PPO hyperparameters (stable-baselines3), rl-baselines3-zoo style: keyed by env id, `default`
-# applies to any id without its own entry; an id's entry is merged onto `default`.
+# PPO recipes (stable-baselines3), rl-baselines3-zoo style: keyed by env id. A setting resolves as
+# `default`, then the named recipe under `recipes`, then the env id's entry (its plain keys apply to
+# every recipe, a mapping named after a recipe to that recipe only), then train_ppo.py's flags.
+# The env id's `recipe` is what `python agents/train_ppo.py` trains; `--recipe NAME` picks another.
 # n_timesteps is the default --timesteps; n_envs the default --n-envs (0: one per CPU core).
 default:
+  recipe: behaviour_cloning  # the recipe of env ids that name none
   n_timesteps: 200000    # PPO env steps after the warm start
   n_envs: 0
   policy: MultiInputPolicy
@@ -41,11 +44,26 @@ default:
   scored_fan:             # its policy's settings (defaults: agents/scored_fan.py)
     init_weights: {progress: -4.0, risk: -32.0, feasible: 12.0, chosen: 3.0, fallback: 40.0}
     weight_scale: 20.0
+  planner: {}             # settings of the pipeline's MPC (residual or planner_costs only;
+                          # agents.planners.MpcParams fields); --planner-set items go on top
   eval_freq: 20000        # env steps (all envs together) between evaluations
   n_eval_episodes: 50     # on the evaluation windows, fixed seeds
-# Per env id: every scene runs the defaults (no per-scene tuning was done; an entry here would
-# hold only what differs, e.g. `CrowdNav-Univ-v0: {n_timesteps: 300000}`).
-CrowdNav-ETH-v0: {}
+recipes:
+  # continuous velocities, warm-started by behaviour cloning of the MPC (DAgger), then PPO
+  behaviour_cloning: {}
+  # the planner-scored policy: it picks one of the MPC's candidate velocities, scoring them from
+  # the MPC's terms; it starts as the MPC (no warm start), and PPO trains it at a third of the rate
+  planner_scored:
+    actions: fan
+    planner_costs: true
+    pretrain: {method: none}
+    learning_rate: lin_1.0e-4
+# Per env id: only what differs from the recipe's settings.
+CrowdNav-ETH-v0:
+  # the recipe of agents/policies/eth_social_implicit_scored_tuned_s6{,_seed1}
+  recipe: planner_scored
+  planner_scored:
+    planner: {safety_margin: 0.2, chance_threshold: 0.0}  # chosen on ETH's training windows
 CrowdNav-Hotel-v0: {}
 CrowdNav-Univ-v0: {}
 CrowdNav-Zara1-v0: {}
