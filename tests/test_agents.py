@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# train_ppo.py on the behaviour-cloning recipe (ETH's own is the planner-scored one)
+TRAIN_BC = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--recipe", "behaviour_cloning"]
 
 from agents.baselines.orca import OrcaParams, OrcaPolicy, orca_line  # noqa: E402
 from agents.common import BASE_KEYS, FORECAST_KEYS, make_env, pipeline_for  # noqa: E402
@@ -208,7 +210,7 @@ def test_linear_schedules_from_hyperparams() -> None:
 @pytest.mark.usefixtures("real_data")
 def test_train_ppo_smoke(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    cmd = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "2048", "--n-envs", "2",
+    cmd = [*TRAIN_BC, "--timesteps", "2048", "--n-envs", "2",
            "--predictor", "constant_velocity", "--seed", "3", "--eval-freq", "512", "--eval-episodes", "2",
            "--pretrain-rounds", "2", "--pretrain-steps", "200", "--critic-warmup", "1",
            "--env-set", "reward.collision=-1.0", "--out", str(out), "--no-progress", "--rerun"]
@@ -220,7 +222,7 @@ def test_train_ppo_smoke(tmp_path: Path) -> None:
     import yaml
 
     cfg = yaml.safe_load((out / "config.yml").read_text())
-    assert cfg["seed"] == 3 and cfg["env_id"] == "CrowdNav-ETH-v0"
+    assert cfg["seed"] == 3 and cfg["env_id"] == "CrowdNav-ETH-v0" and cfg["recipe"] == "behaviour_cloning"
     assert cfg["vec_env"] == vec_env_kind("auto", 2)  # the default, resolved for this machine
     assert cfg["pipeline"]["predictor"]["type"] == "constant_velocity"
     assert "n_steps" in cfg["hyperparams"] and cfg["env_config"]["scene"] == "eth"
@@ -240,7 +242,7 @@ def test_train_ppo_smoke(tmp_path: Path) -> None:
     assert [int(r["samples"]) for r in rounds] == [200, 400]
     # a second run starts from the first one's warm start, without one of its own
     again = tmp_path / "again"
-    cmd = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "512", "--n-envs", "1",
+    cmd = [*TRAIN_BC, "--timesteps", "512", "--n-envs", "1",
            "--predictor", "constant_velocity", "--eval-freq", "512", "--eval-episodes", "1",
            "--init-from", str(out / "pretrained_model.zip"), "--out", str(again), "--no-progress"]
     proc = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300)
@@ -260,7 +262,7 @@ def test_train_ppo_on_the_official_checkpoint_copies_no_data(tmp_path: Path) -> 
     from agents.evaluate import policy_label
 
     out = tmp_path / "run"
-    base = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "256", "--n-envs", "1",
+    base = [*TRAIN_BC, "--timesteps", "256", "--n-envs", "1",
             "--predictor", "official", "--pretrain", "none", "--critic-warmup", "0", "--eval-freq", "256",
             "--eval-episodes", "1", "--no-progress", "--out", str(out)]
     proc = subprocess.run(base, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300)
@@ -290,7 +292,7 @@ def test_training_is_bit_reproducible_on_one_machine(tmp_path: Path) -> None:
     runs = []
     for name in ("local", "split", "subproc"):
         out = tmp_path / name
-        cmd = [sys.executable, str(ROOT / "agents" / "train_ppo.py"), "--timesteps", "2048", "--n-envs", "2",
+        cmd = [*TRAIN_BC, "--timesteps", "2048", "--n-envs", "2",
                "--predictor", "social_implicit", "--seed", "5", "--eval-freq", "1024", "--eval-episodes", "3",
                "--pretrain-rounds", "2", "--pretrain-steps", "300", "--critic-warmup", "1",
                "--vec-env", name, "--out", str(out), "--no-progress"]

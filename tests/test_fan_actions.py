@@ -149,7 +149,8 @@ def test_fan_policy_trains_ships_and_evaluates(tmp_path) -> None:  # noqa: ANN00
     from agents.evaluate import episode_results, policy_label
     from agents.ship import ship
 
-    run = train_ppo.main(["--timesteps", "512", "--n-envs", "1", "--predictor", "constant_velocity",
+    run = train_ppo.main(["--recipe", "behaviour_cloning", "--timesteps", "512", "--n-envs", "1",
+                          "--predictor", "constant_velocity",
                           "--actions", "fan", "--pretrain-rounds", "2", "--pretrain-steps", "200",
                           "--critic-warmup", "1", "--eval-freq", "512", "--eval-episodes", "1",
                           "--out", str(tmp_path / "run"), "--no-progress"])

@@ -246,7 +246,8 @@ def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path, capsys) -
 
     hard = tmp_path / "hard.json"
     hard.write_text('{"seeds": [10003, 10011]}')
-    run = train_ppo.main(["--timesteps", "256", "--n-envs", "1", "--predictor", "none", "--actions", "fan",
+    run = train_ppo.main(["--recipe", "behaviour_cloning", "--timesteps", "256", "--n-envs", "1",
+                          "--predictor", "none", "--actions", "fan",
                           "--planner-costs", "on", "--critic-warmup", "1",
                           "--planner-set", "safety_margin=0.3", "--hard-starts", str(hard),
                           "--eval-freq", "256", "--eval-episodes", "1", "--out", str(tmp_path / "run"),

@@ -12,9 +12,10 @@ import pytest
 from agents.common import POLICIES_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
-# a tiny trial: a 2 x 100-step warm start, one PPO rollout (512 steps, n_steps of ppo.yml), 2
-# training-time evaluation episodes
-TINY = ["--timesteps", "256", "--table-episodes", "2", "--eval-episodes", "2", "--eval-freq", "100000",
+# a tiny trial of the behaviour-cloning recipe: a 2 x 100-step warm start, one PPO rollout (512
+# steps, n_steps of ppo.yml), 2 training-time evaluation episodes
+TINY = ["--recipe", "behaviour_cloning", "--timesteps", "256", "--table-episodes", "2",
+        "--eval-episodes", "2", "--eval-freq", "100000",
         "--pretrain-rounds", "2", "--pretrain-steps", "100", "--critic-warmup", "1",
         "--num-cpus", "2", "--no-progress"]
 

@@ -229,7 +229,7 @@ def test_dotted_overrides_are_nested_and_checked() -> None:
 def test_hp_set_overrides_the_resolved_hyperparameters_and_names_bad_keys() -> None:
     from agents.train_ppo import load_hyperparams, override_hyperparams, parse_args
 
-    hp = load_hyperparams("CrowdNav-ETH-v0")
+    hp = load_hyperparams("CrowdNav-ETH-v0", recipe="behaviour_cloning")
     assert override_hyperparams(hp, None) == hp
     out = override_hyperparams(hp, ["learning_rate=lin_1.0e-4", "scored_fan.weight_scale=60",
                                     "scored_fan.init_weights.chosen=6"])
@@ -247,7 +247,7 @@ def test_hp_set_overrides_the_resolved_hyperparameters_and_names_bad_keys() -> N
 def test_hyperparameters_name_the_encoder_and_the_warm_start() -> None:
     from agents.train_ppo import load_hyperparams, parse_args, pretrain_config, resolve_policy_kwargs
 
-    hp = load_hyperparams("CrowdNav-ETH-v0")
+    hp = load_hyperparams("CrowdNav-ETH-v0", recipe="behaviour_cloning")
     kwargs = resolve_policy_kwargs(hp)["policy_kwargs"]
     assert kwargs["features_extractor_class"] is PedestrianEncoder
     assert "features_extractor" not in kwargs
@@ -270,7 +270,8 @@ def test_residual_policy_trains_ships_and_evaluates(tmp_path) -> None:  # noqa: 
     from agents.evaluate import episode_results, policy_label
     from agents.ship import ship
 
-    run = train_ppo.main(["--timesteps", "512", "--n-envs", "1", "--predictor", "none", "--residual", "on",
+    run = train_ppo.main(["--recipe", "behaviour_cloning", "--timesteps", "512", "--n-envs", "1",
+                          "--predictor", "none", "--residual", "on",
                           "--pretrain", "none", "--critic-warmup", "1", "--eval-freq", "512",
                           "--eval-episodes", "1", "--out", str(tmp_path / "run"), "--no-progress"])
     cfg = load_yaml(run / "config.yml")

@@ -54,6 +54,7 @@ recipes:
   # the planner-scored policy: it picks one of the MPC's candidate velocities, scoring them from
   # the MPC's terms; it starts as the MPC (no warm start), and PPO trains it at a third of the rate
   planner_scored:
+    n_envs: 2             # its rollouts: 2 x n_steps, whatever the machine
     actions: fan
     planner_costs: true
     pretrain: {method: none}
@@ -64,6 +65,8 @@ CrowdNav-ETH-v0:
   recipe: planner_scored
   planner_scored:
     planner: {safety_margin: 0.2, chance_threshold: 0.0}  # chosen on ETH's training windows
+    n_timesteps: 100000   # the shipped policies had 200000 (--timesteps 200000); half fits the
+                          # main job into 15 min on 2 busy cores, with the same result within its interval
 CrowdNav-Hotel-v0: {}
 CrowdNav-Univ-v0: {}
 CrowdNav-Zara1-v0: {}

@@ -1,5 +1,5 @@
 # The README's five-scene PPO table: python agents/sweep.py --config agents/sweeps/five_scenes.yml
-# Every trial: the default recipe of agents/hyperparams/ppo.yml (pedestrian encoder, BC/DAgger
+# Every trial: the behaviour_cloning recipe of agents/hyperparams/ppo.yml (pedestrian encoder, BC/DAgger
 # warm start from the MPC, critic warm-up, PPO) with the PPO budget below, one env process.
 scenes: [eth, hotel, univ, zara1, zara2]
 predictors: [social_implicit, none]
@@ -9,3 +9,4 @@ timesteps: 100000
 table_episodes: 200
 table_seed: 0
 baselines: [goal, orca, mpc:social_implicit]
+train_args: [--recipe, behaviour_cloning]

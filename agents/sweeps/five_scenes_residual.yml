@@ -9,4 +9,4 @@ timesteps: 100000
 table_episodes: 200
 table_seed: 0
 baselines: [orca, mpc:social_implicit, mpc:none]
-train_args: [--residual, "on", --pretrain, none]
+train_args: [--recipe, behaviour_cloning, --residual, "on", --pretrain, none]
