@@ -223,7 +223,7 @@ def policy_label(spec: str) -> str:
             key, _, value = item.partition("=")
             extra += f", {item}" if item in PRESETS else f", {key} {yaml.safe_load(value)}"
         return f"MPC ({p['type']}{extra})"
-    from agents.train_ppo import base_timesteps
+    from agents.train_ppo import load_hyperparams
 
     folder, oracle = folder_spec(spec)
     cfg = load_yaml(folder / "config.yml")
@@ -242,8 +242,8 @@ def policy_label(spec: str) -> str:
         expert = (cfg.get("pretrain") or {}).get("expert", "mpc")
         if expert != "mpc":  # the default teacher goes unnamed (the labels of earlier rows)
             label += f" of {expert}"
-    if int(cfg["timesteps"]) != base_timesteps():
-        label += f", {int(cfg['timesteps']) // 1000}k steps"  # not the base budget
+    if int(cfg["timesteps"]) != int(load_hyperparams(cfg["env_id"])["n_timesteps"]):
+        label += f", {int(cfg['timesteps']) // 1000}k steps"  # not the default budget
     if (cfg.get("shipped") or {}).get("note"):
         label += f", {cfg['shipped']['note']}"  # ship.py --note
     if oracle is not None:

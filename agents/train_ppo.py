@@ -96,11 +96,6 @@ def load_hyperparams(env_id: str, path: Path = HYPERPARAMS, recipe: str | None =
     return params
 
 
-def base_timesteps(path: Path = HYPERPARAMS) -> int:
-    """``default``'s ``n_timesteps``: the PPO budget that policy labels leave unsaid."""
-    return int(load_yaml(path)["default"]["n_timesteps"])
-
-
 def _merge_one_level(base: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
     """``base`` with ``new`` on top; a dict value merges onto ``base``'s dict of the same key."""
     out = dict(base)

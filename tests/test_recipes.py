@@ -12,7 +12,6 @@ from agents.train_ppo import (
     HYPERPARAMS,
     RUN_KEYS,
     SCORED_POLICY,
-    base_timesteps,
     load_hyperparams,
     parse_args,
     resolve_run,
@@ -27,10 +26,8 @@ HEADLINE_ETH = ("eth_social_implicit_scored_tuned_s6", "eth_social_implicit_scor
 @pytest.mark.parametrize("name", HEADLINE_ETH)
 def test_no_flags_train_the_recipe_of_the_shipped_eth_policy(name: str) -> None:
     """``python agents/train_ppo.py`` (and ``scripts/train.sh``) with no flags resolves to every
-    setting that the shipped policy's ``config.yml`` records but its PPO budget: half of it, so
-    that the main job fits into 15 minutes (``--timesteps 200000`` gives the shipped one)."""
-    assert resolve_run(parse_args([])).timesteps == 100_000
-    run = resolve_run(parse_args(["--timesteps", "200000"]))
+    setting that the shipped policy's ``config.yml`` records, its seed-0 run included."""
+    run = resolve_run(parse_args([]))
     shipped = load_yaml(POLICIES_DIR / name / "config.yml")
     assert run.env_id == shipped["env_id"] == "CrowdNav-ETH-v0"
     assert run.hp["recipe"] == "planner_scored"
@@ -56,7 +53,6 @@ def test_recipe_flag_picks_another_recipe_without_the_scene_settings_of_the_defa
     assert run.actions == "continuous" and not run.planner_costs and "planner" not in run.pipeline
     assert run.pretrain is not None and run.pretrain.expert == "mpc"
     assert run.hp["learning_rate"] == "lin_3.0e-4"
-    assert run.timesteps == base_timesteps() == 200_000  # the shorter budget: ETH planner_scored only
     hotel = resolve_run(parse_args(["--env", "CrowdNav-Hotel-v0"]))  # an id naming no recipe
     assert hotel.hp["recipe"] == "behaviour_cloning"
 

@@ -65,8 +65,6 @@ CrowdNav-ETH-v0:
   recipe: planner_scored
   planner_scored:
     planner: {safety_margin: 0.2, chance_threshold: 0.0}  # chosen on ETH's training windows
-    n_timesteps: 100000   # the shipped policies had 200000 (--timesteps 200000); half fits the
-                          # main job into 15 min on 2 busy cores, with the same result within its interval
 CrowdNav-Hotel-v0: {}
 CrowdNav-Univ-v0: {}
 CrowdNav-Zara1-v0: {}
