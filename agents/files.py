@@ -67,15 +67,19 @@ def weights_fingerprint(predictor: str, scene: str) -> dict[str, Any] | None:
     return {"path": rel, "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
 
 
-def recipe(name: str, env_id: str, forecaster: str) -> dict[str, Any]:
-    """The entry of the recipe ``name`` (``agents/hyperparams/<name>.yml``) for ``env_id`` and a
-    policy observing ``forecaster``; a clear error names what is missing."""
-    path = HYPERPARAMS_DIR / f"{name}.yml"
-    if not path.is_file():
-        known = sorted(p.stem for p in HYPERPARAMS_DIR.glob("*.yml"))
-        raise ValueError(f"recipe {name!r}: no {path.name} in agents/hyperparams (recipes: {known})")
-    table = load_yaml(path) or {}
-    entry = (table.get(env_id.split(":")[-1]) or {}).get(forecaster)
-    if entry is None:
-        raise ValueError(f"recipe {name!r}: no entry for {env_id} with forecaster {forecaster!r}")
-    return dict(entry)
+def recipe(name: str, env_id: str, forecaster: str, *, folder: Path = HYPERPARAMS_DIR,
+           required: bool = True) -> dict[str, Any]:
+    """The recipe ``name``'s tuning for ``env_id`` and a policy observing ``forecaster``: its
+    entry in ``<folder>/<name>.yml`` (keyed by env id, then forecaster). Missing: a clear error
+    naming what is missing, or ``{}`` with ``required=False``."""
+    path = folder / f"{name}.yml"
+    table = load_yaml(path) or {} if path.is_file() else None
+    entry = None if table is None else (table.get(env_id.split(":")[-1]) or {}).get(forecaster)
+    if entry is not None:
+        return dict(entry)
+    if not required:
+        return {}
+    if table is None:
+        known = sorted(p.stem for p in folder.glob("*.yml"))
+        raise ValueError(f"recipe {name!r}: no {path.name} in {folder} (files: {known})")
+    raise ValueError(f"recipe {name!r}: no entry for {env_id} with forecaster {forecaster!r}")

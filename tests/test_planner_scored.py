@@ -244,7 +244,8 @@ def test_scored_policy_trains_ships_and_evaluates_as_the_mpc(tmp_path, capsys) -
     from agents.specs import policy_label
     from agents.tools.ship import ship
 
-    run = train_ppo.main(["--timesteps", "256", "--n-envs", "1", "--predictor", "none",
+    run = train_ppo.main(["--recipe", "behaviour_cloning",
+                          "--timesteps", "256", "--n-envs", "1", "--predictor", "none",
                           "--actions", "candidates", "--planner-costs", "on", "--critic-warmup", "1",
                           "--planner-set", "safety_margin=0.3",
                           "--eval-freq", "256", "--eval-episodes", "1", "--out", str(tmp_path / "run"),

@@ -1,12 +1,10 @@
-# The planner-scored PPO recipe of the shipped leaderboard policies (agents/policies/, whose
-# config.yml says `recipe: planner_scored`). rl-baselines3-zoo style: keyed by env id, then by the
-# forecaster the policy observes (social_implicit, official or none). Each entry lists the PPO
-# budget (n_timesteps), the learning rate and the MPC settings of the pipeline (planner); the rest
-# is agents/hyperparams/ppo.yml's `default`. Every entry trains with candidate actions, planner
-# features and no warm start, one seed per shipped folder (seed<k>):
-#   python agents/train_ppo.py --env <id> --predictor <forecaster> --actions candidates \
-#       --planner-costs on --pretrain none --timesteps <n_timesteps> --seed <k> \
-#       --hp-set learning_rate=<learning_rate> [--planner-set <key>=<value> ...]
+# The planner-scored recipe's tuning per scene, for the shipped leaderboard policies
+# (agents/policies/, whose config.yml says `recipe: planner_scored`). rl-baselines3-zoo style: keyed
+# by env id, then by the forecaster the policy observes (social_implicit, official or none). Each
+# entry holds the PPO budget (n_timesteps), the learning rate and the MPC settings of the pipeline
+# (planner), on top of agents/hyperparams/ppo.yml's `default` and `recipes.planner_scored`
+# (candidate actions, planner features, no warm start). One seed per shipped folder (seed<k>):
+#   python agents/train_ppo.py --env <id> --predictor <forecaster> --seed <k>
 CrowdNav-ETH-v0:
   social_implicit:
     n_timesteps: 200000

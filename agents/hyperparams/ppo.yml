@@ -1,7 +1,11 @@
-# PPO hyperparameters (stable-baselines3), rl-baselines3-zoo style: keyed by env id, `default`
-# applies to any id without its own entry; an id's entry is merged onto `default`.
+# PPO recipes (stable-baselines3), rl-baselines3-zoo style. A setting resolves as `default`, then
+# the recipe's settings under `recipes`, then the env id's entry, then the recipe's tuning for the
+# env id and the forecaster the policy observes (agents/hyperparams/<recipe>.yml, where it has an
+# entry), then train_ppo.py's flags. `recipe` names what `python agents/train_ppo.py` trains
+# (an env id's entry may name another); `--recipe NAME` picks one.
 # n_timesteps is the default --timesteps; n_envs the default --n-envs (0: one per CPU core).
 default:
+  recipe: planner_scored  # the recipe of the shipped policies
   n_timesteps: 200000    # PPO env steps after the warm start
   n_envs: 0
   policy: MultiInputPolicy
@@ -41,10 +45,22 @@ default:
   planner_scored:         # its policy's settings (defaults: agents/ppo/planner_scored.py)
     init_weights: {progress: -4.0, risk: -32.0, feasible: 12.0, chosen: 3.0, fallback: 40.0}
     weight_scale: 20.0
+  planner: {}             # settings of the pipeline's MPC (planner_costs only; agents.planners.MpcParams
+                          # fields); --planner-set items go on top
   eval_freq: 20000        # env steps (all envs together) between evaluations
   n_eval_episodes: 50     # on the evaluation windows, fixed seeds
-# Per env id: every scene runs the defaults (no per-scene tuning was done; an entry here would
-# hold only what differs, e.g. `CrowdNav-Univ-v0: {n_timesteps: 300000}`).
+recipes:
+  # continuous velocities, warm-started by behaviour cloning of the MPC (DAgger), then PPO
+  behaviour_cloning: {}
+  # the planner-scored policy: it picks one of the MPC's candidate velocities, scoring them from
+  # the MPC's terms; it starts as the MPC (no warm start). Per scene and forecaster: budget,
+  # learning rate and MPC settings in agents/hyperparams/planner_scored.yml
+  planner_scored:
+    n_envs: 2             # its rollouts: 2 x n_steps, whatever the machine
+    actions: candidates
+    planner_costs: true
+    pretrain: {method: none}
+# Per env id: only what differs for every recipe.
 CrowdNav-ETH-v0: {}
 CrowdNav-Hotel-v0: {}
 CrowdNav-Univ-v0: {}
