@@ -178,11 +178,12 @@ TABLE1_NOTE = ("Cells: best-of-20 ADE/FDE [m], AMD/AMV from 1000 samples, KDE NL
 
 def readme_block(runs: dict[str, dict[str, Any]], forecaster: dict[str, Any] | None = None,
                  online: dict[str, Any] | None = None) -> str:
-    """The README's leaderboards (no intervals: docs/results.md has them) and the forecaster's Table 1."""
+    """The README's leaderboards and the forecaster's Table 1 and online means."""
     parts = [BEGIN]
     for setting, run in runs.items():
-        parts += ["", _wrap(f"**{setting.capitalize()} pedestrians.** {_episodes_note(run)}."), "",
-                  leaderboard(run["rows"], intervals=False)]
+        title = f"**{setting.capitalize()} pedestrians.**"
+        parts += ["", _wrap(f"{title} {_episodes_note(run)}, with Wilson 95 % intervals."), "",
+                  leaderboard(run["rows"], intervals=True)]
     if forecaster is not None:
         title = "**The forecaster** (`python -m predictor.evaluate --split all`)."
         parts += ["", _wrap(f"{title} {TABLE1_NOTE}"), "", table1(forecaster)]
