@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crowdenv.data import DataFormatError, DataNotFoundError, locate, read_trajectories
+from crowdenv.data import SPLITS, DataFormatError, DataNotFoundError, locate, read_trajectories
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -79,6 +79,23 @@ def test_registry_covers_the_public_files() -> None:
         locate.upstream_path("social_implicit_official/zara1.pth")
         == "checkpoint/social-implicit-zara1/val_best.pth"
     )
+    assert all(f"social_stgcnn_official/{s}.pth" in reg for s in SPLITS)
+    assert not any(rel.endswith(".pkl") for rel in reg)  # pickles are never read
+    assert (
+        locate.upstream_path("social_stgcnn_official/univ.pth")
+        == "checkpoint/social-stgcnn-univ/val_best.pth"
+    )
+
+
+def test_each_repository_has_its_base_url(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(locate.DATA_URL_ENV, raising=False)
+    assert locate.upstream_base_url("social_stgcnn_official/eth.pth").endswith(
+        "/abduallahmohamed/Social-STGCNN/master/")
+    assert locate.upstream_base_url("social_implicit_official/eth.pth") == locate.UPSTREAM_BASE_URL
+    assert locate.upstream_base_url("eth_ucy/raw/biwi_eth.txt") == locate.UPSTREAM_BASE_URL
+    monkeypatch.setenv(locate.DATA_URL_ENV, "http://127.0.0.1:1/mirror/")
+    for rel in ("social_stgcnn_official/eth.pth", "eth_ucy/raw/biwi_eth.txt"):
+        assert locate.upstream_base_url(rel) == "http://127.0.0.1:1/mirror/"
 
 
 # --- download, against a local HTTP server on 127.0.0.1 only ------------------------------------
@@ -162,5 +179,6 @@ def test_data_dir_env_var_wins(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
 
 
 def test_real_files_match_the_manifest(real_data: None) -> None:
-    for rel in ("eth_ucy/raw/biwi_eth.txt", "social_implicit_official/eth.pth"):
+    for rel in ("eth_ucy/raw/biwi_eth.txt", "social_implicit_official/eth.pth",
+                "social_stgcnn_official/eth.pth"):
         assert locate.sha256_of(locate.data_path(rel, download=False)) == locate.registry()[rel]

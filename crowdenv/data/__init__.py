@@ -8,6 +8,7 @@ from crowdenv.data.catalog import (
     load_recording,
     official_checkpoint_path,
     raw_recording_path,
+    social_stgcnn_checkpoint_path,
     split_files,
 )
 from crowdenv.data.locate import DataNotFoundError, cache_dir, data_path, registry
@@ -36,5 +37,6 @@ __all__ = [
     "raw_recording_path",
     "read_trajectories",
     "registry",
+    "social_stgcnn_checkpoint_path",
     "split_files",
 ]

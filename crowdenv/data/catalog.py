@@ -45,3 +45,10 @@ def split_files(split: str, part: str) -> list[Path]:
 def official_checkpoint_path(split: str) -> Path:
     """The authors' released Social-Implicit checkpoint for ``split`` (or ``sdd``)."""
     return data_path(f"social_implicit_official/{split}.pth")
+
+
+def social_stgcnn_checkpoint_path(split: str) -> Path:
+    """The authors' released Social-STGCNN checkpoint for the leave-one-out ``split``."""
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; expected one of {SPLITS}")
+    return data_path(f"social_stgcnn_official/{split}.pth")

@@ -8,8 +8,9 @@ Lookup order for a file given by its relative path (e.g. ``eth_ucy/raw/biwi_eth.
    subprocess the project starts (in any working directory) finds the same folder;
 2. the user cache directory (``platformdirs.user_cache_dir("crowdenv")``, overridable with
    ``$CROWDNAV_CACHE_DIR``), if the file there matches its SHA-256;
-3. a download from the authors' public repository (``$CROWDNAV_DATA_URL`` overrides the base
-   URL) through :mod:`pooch`, which shows a progress bar, checks the SHA-256 from the manifest
+3. a download from the authors' public repository (Social-Implicit's for the data and its
+   checkpoints, Social-STGCNN's for its checkpoints; ``$CROWDNAV_DATA_URL`` overrides both base
+   URLs) through :mod:`pooch`, which shows a progress bar, checks the SHA-256 from the manifest
    kept in this package and writes atomically (temporary file, then rename); a file that fails
    the check is deleted and never cached.
 """
@@ -25,6 +26,8 @@ DATA_DIR_ENV = "CROWDNAV_DATA_DIR"
 CACHE_DIR_ENV = "CROWDNAV_CACHE_DIR"
 DATA_URL_ENV = "CROWDNAV_DATA_URL"
 UPSTREAM_BASE_URL = "https://raw.githubusercontent.com/abduallahmohamed/Social-Implicit/main/"
+#: the Social-STGCNN repository (branch master), the source of ``social_stgcnn_official/``
+STGCNN_UPSTREAM_BASE_URL = "https://raw.githubusercontent.com/abduallahmohamed/Social-STGCNN/master/"
 
 _REGISTRY_FILE = Path(__file__).with_name("registry.txt")
 
@@ -57,7 +60,8 @@ def registry() -> dict[str, str]:
 
 
 def upstream_path(relpath: str) -> str:
-    """Path of ``relpath`` inside the authors' repository (branch main)."""
+    """Path of ``relpath`` inside the authors' repository it comes from
+    (:func:`upstream_base_url`)."""
     parts = relpath.split("/")
     if parts[0] == "eth_ucy" and parts[1] == "raw":
         return "datasets/raw/all_data/" + parts[-1]
@@ -68,7 +72,21 @@ def upstream_path(relpath: str) -> str:
     if parts[0] == "social_implicit_official":
         split = Path(parts[-1]).stem
         return f"checkpoint/social-implicit-{split}/val_best.pth"
+    if parts[0] == "social_stgcnn_official":
+        split = Path(parts[-1]).stem
+        return f"checkpoint/social-stgcnn-{split}/val_best.pth"
     raise KeyError(f"no upstream location known for {relpath!r}")
+
+
+def upstream_base_url(relpath: str) -> str:
+    """Base URL of the repository ``relpath`` is downloaded from (``$CROWDNAV_DATA_URL`` when
+    set, for every file)."""
+    override = os.environ.get(DATA_URL_ENV)
+    if override:
+        return override
+    if relpath.split("/")[0] == "social_stgcnn_official":
+        return STGCNN_UPSTREAM_BASE_URL
+    return UPSTREAM_BASE_URL
 
 
 def cache_dir() -> Path:
@@ -92,9 +110,9 @@ def sha256_of(path: Path) -> str:
 def _how_to_get(relpath: str) -> str:
     return (
         f"Set ${DATA_DIR_ENV} to a folder holding '{relpath}' (the layout of the public "
-        f"ETH/UCY copy: eth_ucy/raw/, eth_ucy/<split>/<part>/, social_implicit_official/), or "
-        f"put the file at '{cache_dir() / relpath}', or allow a download from "
-        f"{os.environ.get(DATA_URL_ENV, UPSTREAM_BASE_URL)}{upstream_path(relpath)}."
+        f"ETH/UCY copy: eth_ucy/raw/, eth_ucy/<split>/<part>/, social_implicit_official/, "
+        f"social_stgcnn_official/), or put the file at '{cache_dir() / relpath}', or allow a "
+        f"download from {upstream_base_url(relpath)}{upstream_path(relpath)}."
     )
 
 
@@ -122,7 +140,7 @@ def data_path(relpath: str, *, download: bool = True, progress: bool = True) -> 
 def _download(relpath: str, digest: str, *, progress: bool) -> Path:
     import pooch
 
-    base = os.environ.get(DATA_URL_ENV, UPSTREAM_BASE_URL)
+    base = upstream_base_url(relpath)
     if not base.endswith("/"):
         base += "/"
     url = base + upstream_path(relpath)
