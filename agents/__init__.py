@@ -9,7 +9,8 @@ The public API (imported on first use, so ``import agents`` stays light):
 
 * :func:`load_policy`, :func:`make_env_and_policy`: a policy spec (:mod:`agents.specs`: ``goal``,
   ``orca``, ``stand_still``, ``privileged``, ``mpc:<forecaster>[...]``, a PPO policy folder) on a
-  scene; :func:`leaderboard_specs`: the benchmark's rows;
+  scene; :func:`leaderboard_specs`: the benchmark's rows; ``POLICIES_DIR``: the shipped policy
+  folders (inside the installed package);
 * :func:`run_episodes`, :func:`summarize`, :func:`wilson_interval`, :func:`mcnemar_exact`
   (:mod:`agents.stats`);
 * the baselines :class:`GoalSeekingPolicy`, :class:`StandStillPolicy`, :class:`OrcaPolicy` and
@@ -28,6 +29,7 @@ from typing import Any
 
 #: public name -> the module that defines it
 _PUBLIC = {
+    "POLICIES_DIR": "agents.files",
     "load_policy": "agents.specs",
     "make_env_and_policy": "agents.specs",
     "leaderboard_specs": "agents.specs",
