@@ -1,0 +1,198 @@
+"""The example forecaster package in examples/kalman_forecaster: its filter, its noise fit, and
+its installation into a fresh venv, where the entry point finds it."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import site
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "kalman_forecaster"
+DT = 0.4  # [s] the forecaster's step
+
+
+@pytest.fixture
+def kalman(monkeypatch: pytest.MonkeyPatch):  # noqa: ANN201
+    """The example's module, imported from its source folder (not installed)."""
+    monkeypatch.syspath_prepend(str(EXAMPLE / "src"))
+    monkeypatch.delitem(sys.modules, "kalman_forecaster", raising=False)
+    import kalman_forecaster
+
+    return kalman_forecaster
+
+
+def _line(n: int, velocity: tuple[float, float]) -> np.ndarray:
+    """n straight histories (n, 8, 2) [m] at ``velocity`` [m/s], each from another start."""
+    start = np.arange(n, dtype=float)[:, None] * np.array([1.0, -2.0])
+    return start[:, None, :] + np.arange(8)[None, :, None] * DT * np.array(velocity)
+
+
+def _simulate(q: float, r: float, tracks: int, length: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """Constant-velocity tracks (length, 2) [m] with white acceleration q [m^2/s^3] and
+    measurement noise r [m^2], simulated exactly on the 0.4 s grid."""
+    f = np.array([[1.0, DT], [0.0, 1.0]])
+    chol = np.linalg.cholesky(q * np.array([[DT**3 / 3, DT**2 / 2], [DT**2 / 2, DT]]))
+    state = np.stack([rng.uniform(-5, 5, (tracks, 2)), rng.normal(0, 1.0, (tracks, 2))], axis=-1)
+    out = np.empty((tracks, length, 2))
+    for k in range(length):
+        out[:, k] = state[..., 0] + np.sqrt(r) * rng.standard_normal((tracks, 2))
+        state = state @ f.T + rng.standard_normal((tracks, 2, 2)) @ chol.T
+    return list(out)
+
+
+def test_a_straight_line_is_predicted_straight_at_its_speed(kalman) -> None:  # noqa: ANN001
+    forecaster = kalman.KalmanForecaster(q=0.03, r=1e-4)
+    histories = _line(4, (1.2, -0.5))
+    samples = forecaster.predict(histories, 2000, np.random.default_rng(0))
+    assert samples.shape == (4, 12, 2000, 2) and samples.dtype == np.float32
+    expected = histories[:, -1, None, :] + (np.arange(1, 13) * DT)[None, :, None] * np.array([1.2, -0.5])
+    # the sample mean follows the line; its error is the sampling noise (spread / sqrt(2000))
+    np.testing.assert_allclose(samples.mean(axis=2), expected, atol=0.1)
+
+
+def test_a_single_frame_pedestrian_stands_and_short_histories_use_only_their_frames(kalman) -> None:  # noqa: ANN001
+    forecaster = kalman.KalmanForecaster(q=0.03, r=1e-4)
+    histories = _line(2, (1.0, 0.0))
+    histories[:, :4] = 99.0  # padding garbage before the last 4 frames: must be ignored
+    samples = forecaster.predict(histories, 2000, np.random.default_rng(1), observed=np.array([4, 1]))
+    mean = samples.mean(axis=2)
+    np.testing.assert_allclose(mean[0, -1], histories[0, -1] + [12 * DT, 0.0], atol=0.15)
+    np.testing.assert_allclose(mean[1], np.broadcast_to(histories[1, -1], (12, 2)), atol=0.15)
+    # a pedestrian seen once is far less certain than one seen 4 frames
+    assert samples[1, -1].std(axis=0).min() > 2 * samples[0, -1].std(axis=0).max()
+
+
+def test_the_spread_grows_with_the_horizon(kalman) -> None:  # noqa: ANN001
+    forecaster = kalman.KalmanForecaster(q=0.03, r=1e-4)
+    samples = forecaster.predict(_line(3, (0.8, 0.3)), 500, np.random.default_rng(2))
+    spread = samples.std(axis=2).mean(axis=(0, 2))  # (12,)
+    assert np.all(np.diff(spread) > 0), spread
+
+
+def test_samples_are_coherent_tracks(kalman) -> None:  # noqa: ANN001
+    """A sample far ahead at 2.4 s stays ahead at 4.8 s: the steps are correlated."""
+    samples = kalman.KalmanForecaster(q=0.03, r=1e-4).predict(_line(1, (1.0, 0.0)), 2000,
+                                                               np.random.default_rng(3))
+    x = samples[0, :, :, 0]
+    assert np.corrcoef(x[5], x[11])[0, 1] > 0.8
+
+
+def test_seeded_determinism(kalman) -> None:  # noqa: ANN001
+    forecaster = kalman.KalmanForecaster(q=0.03, r=1e-4)
+    histories = _line(5, (0.5, 0.5))
+    observed = np.array([8, 3, 1, 2, 8])
+    a = forecaster.predict(histories, 7, np.random.default_rng(42), observed)
+    b = forecaster.predict(histories, 7, np.random.default_rng(42), observed)
+    c = forecaster.predict(histories, 7, np.random.default_rng(43), observed)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    assert forecaster.predict(histories[:0], 7, np.random.default_rng(0)).shape == (0, 12, 7, 2)
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda f, rng: f.predict(np.zeros((2, 7, 2)), 3, rng), "histories must have shape"),
+        (lambda f, rng: f.predict(np.full((2, 8, 2), np.nan), 3, rng), "finite"),
+        (lambda f, rng: f.predict(np.zeros((2, 8, 2)), 0, rng), "num_samples"),
+        (lambda f, rng: f.predict(np.zeros((2, 8, 2)), 3, 0), "numpy.random.Generator"),
+        (lambda f, rng: f.predict(np.zeros((2, 8, 2)), 3, rng, np.array([8])), "observed must be"),
+        (lambda f, rng: f.predict(np.zeros((2, 8, 2)), 3, rng, np.array([0, 8])), "1..8"),
+    ],
+)
+def test_bad_inputs_are_clear_errors(kalman, call, message: str) -> None:  # noqa: ANN001
+    with pytest.raises(ValueError, match=message):
+        call(kalman.KalmanForecaster(q=0.03, r=1e-4), np.random.default_rng(0))
+
+
+def test_bad_factory_arguments_are_clear_errors(kalman) -> None:  # noqa: ANN001
+    with pytest.raises(ValueError, match="unknown split"):
+        kalman.make_forecaster(split="mars", q=1.0, r=1.0)
+    with pytest.raises(ValueError, match="unknown keys"):
+        kalman.make_forecaster(split="eth", q=1.0, r=1.0, sigma=2.0)
+    with pytest.raises(ValueError, match="r must be"):
+        kalman.make_forecaster(split="eth", q=1.0, r=-1.0)
+    fixed = kalman.make_forecaster(split="hotel", q=0.5, r=0.02)
+    assert (fixed.q, fixed.r) == (0.5, 0.02)
+
+
+@pytest.mark.parametrize(("q", "r"), [(0.05, 0.01), (0.3, 0.002)])
+def test_the_fit_recovers_known_noises(kalman, q: float, r: float) -> None:  # noqa: ANN001
+    tracks = _simulate(q, r, tracks=400, length=30, rng=np.random.default_rng(7))
+    fit = kalman.fit_noise(tracks)
+    assert fit.innovations == 400 * 2 * 28
+    assert fit.q == pytest.approx(q, rel=0.1)
+    assert fit.r == pytest.approx(r, rel=0.1)
+
+
+def test_the_fit_refuses_unusable_tracks(kalman) -> None:  # noqa: ANN001
+    with pytest.raises(ValueError, match="3 or more"):
+        kalman.fit_noise([np.zeros((2, 2))])
+    with pytest.raises(ValueError, match="track 0"):
+        kalman.fit_noise([np.full((5, 2), np.inf)])
+
+
+@pytest.mark.usefixtures("real_data")
+def test_the_fit_on_the_eth_training_data(kalman) -> None:  # noqa: ANN001
+    fit = kalman.fit_split("eth")
+    assert fit is kalman.fit_split("eth")  # cached
+    for value in (fit.q, fit.r, fit.v0):
+        assert np.isfinite(value) and value > 0
+    assert fit.innovations > 10_000
+    forecaster = kalman.make_forecaster(split="eth")
+    assert (forecaster.q, forecaster.r) == (fit.q, fit.r)
+    samples = forecaster.predict(_line(2, (1.0, 0.0)), 20, np.random.default_rng(0), np.array([8, 2]))
+    assert samples.shape == (2, 12, 20, 2) and np.isfinite(samples).all()
+
+
+CHECK_ENTRY_POINT = """
+import importlib.metadata, numpy as np
+(point,) = [p for p in importlib.metadata.entry_points(group="crowdenv.forecasters") if p.name == "kalman"]
+assert point.value == "kalman_forecaster:make_forecaster", point.value
+forecaster = point.load()(split="eth")
+histories = np.cumsum(np.full((3, 8, 2), 0.4), axis=1)
+samples = forecaster.predict(histories, 5, np.random.default_rng(0), observed=np.array([8, 2, 1]))
+assert samples.shape == (3, 12, 5, 2) and samples.dtype == np.float32 and np.isfinite(samples).all()
+import sys, kalman_forecaster
+assert kalman_forecaster.__file__.startswith(sys.prefix), kalman_forecaster.__file__
+print("kalman ok", forecaster)
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
+def test_the_package_installs_into_a_fresh_venv_with_its_entry_point(tmp_path: Path) -> None:
+    """Install a copy of the example (no build files left in the checkout) into a fresh venv that
+    sees this environment's packages (crowdenv, numpy, setuptools), then find it by entry point."""
+    source = tmp_path / "kalman_forecaster"
+    shutil.copytree(EXAMPLE, source, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
+    venv = tmp_path / "venv"
+    # without its own pip and setuptools (an old bundled setuptools would shadow this env's)
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)],
+                   check=True, timeout=120)
+    py = str(venv / "bin" / "python")
+    # --system-site-packages reaches the base interpreter, not this venv: add this one's
+    # site-packages (with its .pth files, so that the editable crowdenv is found); its pip then
+    # installs into the fresh venv
+    purelib = subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+                             check=True, capture_output=True, text=True).stdout.strip()
+    parents = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    Path(purelib, "parent_env.pth").write_text(
+        "".join(f"import site; site.addsitedir({p!r})\n" for p in parents)
+    )
+    subprocess.run([py, "-m", "pip", "install", "-q", "--disable-pip-version-check", "--no-deps",
+                    "--no-build-isolation", str(source)], check=True, timeout=300, cwd=tmp_path)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    if "CROWDNAV_DATA_DIR" in env:  # the check runs in another folder
+        env["CROWDNAV_DATA_DIR"] = str(Path(env["CROWDNAV_DATA_DIR"]).resolve())
+    run = subprocess.run([py, "-c", CHECK_ENTRY_POINT], cwd=tmp_path, env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "kalman ok" in run.stdout
