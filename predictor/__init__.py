@@ -19,6 +19,11 @@ absolute positions [m], 0.4 s apart, the last row the current position; returns
 N = 0 gives an empty (0, 12, S, 2) array. Non-finite input or a wrong shape raises
 ``ValueError``. The model runs in float32 on the CPU.
 
+Outside forecasters: :mod:`predictor.contract` states the one contract every forecaster
+keeps (:class:`ForecasterProtocol`, :data:`MAX_SAMPLES`, :func:`check_forecast`), and
+:mod:`predictor.plugins` builds one named by an entry point in the group ``crowdenv.forecasters``
+or by an import path ``"package.module:factory"`` (:func:`make_plugin`).
+
 Subpackages: :mod:`predictor.metrics` (ADE/FDE, AMD/AMV, KDE NLL; numpy only),
 :mod:`predictor.training` (training and the corrections chosen on validation) and
 :mod:`predictor.evaluation` (Table 1 and the online protocol); the inference modules never
@@ -34,6 +39,8 @@ _LAZY_MODULES = {
     "predictor.model": ("SocialImplicit",),
     "predictor.inference": ("Forecaster", "load_pretrained", "load_official", "predict_samples"),
     "predictor.constant_velocity": ("ConstantVelocityPredictor", "StaticPredictor"),
+    "predictor.contract": ("MAX_SAMPLES", "ForecasterProtocol", "check_forecast", "check_num_samples"),
+    "predictor.plugins": ("ENTRY_POINT_GROUP", "installed_plugins", "make_plugin"),
 }
 _LAZY = {name: module for module, names in _LAZY_MODULES.items() for name in names}
 
