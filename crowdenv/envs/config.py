@@ -23,7 +23,9 @@ import yaml
 
 from crowdenv.data.catalog import SCENE_RECORDINGS
 from crowdenv.data.trajectories import ANNOTATION_DT
-from predictor.history import OBS_LEN
+from predictor.contract import check_num_samples
+from predictor.history import OBS_LEN, PRED_LEN
+from predictor.plugins import check_forecaster_name
 
 SCENARIO_PACKAGE = "crowdenv.scenarios"  #: where the scenario YAML files are shipped
 DEFAULTS_FILE = "defaults.yaml"
@@ -32,7 +34,9 @@ Kinematics = Literal["holonomic", "unicycle"]
 #: ``social_implicit``: our weights (scene held out); ``official``: the authors' checkpoint for the
 #: scene's split; ``constant_velocity``: last velocity plus Gaussian noise (``noise_std``, 0 =
 #: deterministic); ``static``: everyone stays where they are; ``ground_truth``: the replay's true
-#: future as every sample (see :mod:`crowdenv.envs.forecasts`); ``none``: no forecasts
+#: future as every sample (see :mod:`crowdenv.envs.forecasts`); ``none``: no forecasts. Any other
+#: ``predictor.type`` names a plug-in forecaster (an entry point or ``"package.module:factory"``,
+#: see :mod:`predictor.plugins`)
 PredictorType = Literal[
     "social_implicit", "official", "constant_velocity", "static", "ground_truth", "none"
 ]
@@ -98,7 +102,9 @@ class ObservationConfig:
 
 @dataclass(frozen=True)
 class PredictorConfig:
-    type: PredictorType
+    """``predictor``; with a plug-in ``type``, keys beyond these go to its factory (``options``)."""
+
+    type: str  # a PredictorType or a plug-in forecaster name
     num_samples: int  # S
     horizon: int  # future steps, 0.4 s apart
     noise_std: float  # [m/s] constant-velocity predictor: std of the per-sample velocity noise
@@ -113,6 +119,8 @@ class PredictorConfig:
     # how far the oracle moves their samples to the truth: truth + (1 - w) x (sample - truth),
     # every sample's error scaled by 1 - w (1: the recorded future; 0: the forecast unchanged)
     truth_weight: float
+    # a plug-in forecaster's own keys, passed to its factory; always empty for a built-in type
+    options: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -213,9 +221,27 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
     return value
 
 
+def is_builtin_predictor(kind: object) -> bool:
+    """Whether ``kind`` is a built-in ``predictor.type`` (any other string names a plug-in)."""
+    return kind in typing.get_args(PredictorType)
+
+
+def _plugin_options(data: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A ``predictor`` mapping split into the config's own keys and, for a plug-in type, the
+    keys left for its factory (a built-in type keeps them, to be reported as unknown)."""
+    if is_builtin_predictor(data.get("type")) or not isinstance(data.get("type"), str):
+        return data, {}
+    own = {f.name for f in dataclasses.fields(PredictorConfig)} - {"options"}
+    return ({k: v for k, v in data.items() if k in own},
+            {k: v for k, v in data.items() if k not in own})
+
+
 def _build(cls: type, data: dict[str, Any], prefix: str) -> Any:
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "extra"}
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in ("extra", "options")}
+    options = None
+    if cls is PredictorConfig:
+        data, options = _plugin_options(data)
     for k in data:
         if k not in fields:
             raise ValueError(f"unknown key {prefix + k!r}; expected one of {sorted(fields)}")
@@ -225,6 +251,8 @@ def _build(cls: type, data: dict[str, Any], prefix: str) -> Any:
         if name not in data:
             raise ValueError(f"missing key {key!r}")
         values[name] = _convert(hints[name], data[name], key)
+    if options is not None:
+        values["options"] = options
     return cls(**values)
 
 
@@ -285,13 +313,36 @@ def load_scenario(scene: str, *overrides: Mapping[str, Any] | None) -> ScenarioC
     data = scenario_dict(scene)
     for layer in overrides:
         if layer:
-            data = merge(data, normalise_overrides(layer))
+            layer = normalise_overrides(layer)
+            data = merge(_admit_plugin_keys(data, layer), layer)
     return from_dict(data)
+
+
+def _admit_plugin_keys(data: dict[str, Any], layer: Mapping[str, Any]) -> dict[str, Any]:
+    """``data`` with the keys of a plug-in's own options in ``layer["predictor"]`` added (as
+    None), so the strict merge takes them; for a built-in type they stay unknown keys."""
+    section = layer.get("predictor")
+    if not isinstance(section, Mapping):
+        return data
+    base = data["predictor"]
+    kind = section.get("type", base.get("type"))
+    if not isinstance(kind, str) or is_builtin_predictor(kind):
+        return data
+    new = [k for k in section if k not in base]
+    return {**data, "predictor": {**base, **dict.fromkeys(new)}} if new else data
 
 
 def _positive(value: float, key: str) -> None:
     if not value > 0:
         raise ValueError(f"{key}: must be > 0, got {value}")
+
+
+def check_forecaster_name_key(kind: str) -> None:
+    """``ValueError`` naming ``predictor.type`` (and listing what exists) for an unknown name."""
+    try:
+        check_forecaster_name(kind, typing.get_args(PredictorType))
+    except ValueError as exc:
+        raise ValueError(f"predictor.type: {exc}") from None
 
 
 def validate(cfg: ScenarioConfig) -> None:
@@ -348,8 +399,11 @@ def validate(cfg: ScenarioConfig) -> None:
     for key in ("start_goal_clearance", "intangible_time"):
         if getattr(cfg.arrivals, key) < 0:
             raise ValueError(f"arrivals.{key}: must be >= 0, got {getattr(cfg.arrivals, key)}")
-    if cfg.predictor.num_samples < 1:
-        raise ValueError("predictor.num_samples: must be >= 1")
+    check_forecaster_name_key(cfg.predictor.type)
+    check_num_samples(cfg.predictor.num_samples, "predictor.num_samples")
+    if not is_builtin_predictor(cfg.predictor.type) and cfg.predictor.horizon != PRED_LEN:
+        raise ValueError(f"predictor.horizon: a plug-in forecaster predicts {PRED_LEN} steps, "
+                         f"got {cfg.predictor.horizon}")
     if not 1 <= cfg.predictor.online_max_components <= 4:
         raise ValueError("predictor.online_max_components: must be between 1 and 4")
     if cfg.predictor.horizon < 1:

@@ -14,7 +14,7 @@ from gymnasium import spaces
 from crowdenv.data.catalog import load_recording
 from crowdenv.data.trajectories import ANNOTATION_DT
 from crowdenv.envs.attribution import classify, contact_order, episode_flags, track_age
-from crowdenv.envs.config import PredictorConfig, ScenarioConfig, load_scenario
+from crowdenv.envs.config import PredictorConfig, ScenarioConfig, is_builtin_predictor, load_scenario
 from crowdenv.envs.episode import EpisodeStats
 from crowdenv.envs.forecast_metrics import OnlineForecastMetrics
 from crowdenv.envs.forecasts import Forecaster, GroundTruthForecaster, make_forecaster
@@ -108,6 +108,9 @@ class CrowdNavEnv(gym.Env):
         self.observation_space = build_space(self.cfg)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.forecaster = make_forecaster(self.cfg.predictor, self.cfg.scene)
+        # a plug-in's samples must lie within the observation's clip (built-ins are trusted)
+        self._checked_forecaster = (
+            None if is_builtin_predictor(self.cfg.predictor.type) else self.cfg.predictor.type)
         self._online = (
             OnlineForecastMetrics(
                 self.cfg.predictor.horizon, max_components=self.cfg.predictor.online_max_components
@@ -494,7 +497,7 @@ class CrowdNavEnv(gym.Env):
                 # score the forecasts of the pedestrians the robot observes, once revealed
                 self._online.add(self._scene_step, cols, seen)
                 self._online_step = self._scene_step
-            obs.update(forecast_entries(cfg, seen, origin, rot))
+            obs.update(forecast_entries(cfg, seen, origin, rot, self._checked_forecaster))
         return obs
 
     # --- rendering -------------------------------------------------------------------------

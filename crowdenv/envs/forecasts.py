@@ -8,8 +8,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from crowdenv.envs.config import SOCIAL_IMPLICIT_TYPES, PredictorConfig
+from crowdenv.envs.config import SOCIAL_IMPLICIT_TYPES, PredictorConfig, is_builtin_predictor
 from crowdenv.sim.replay import PedestrianReplay
+from predictor.contract import check_forecast
 
 
 class Forecaster(Protocol):
@@ -20,6 +21,25 @@ class Forecaster(Protocol):
         """Absolute histories (N, 8, 2) [m] (padded by ``predictor.history``) and the frames
         actually observed (N,) -> sample positions (N, horizon, S, 2) [m]."""
         ...
+
+
+class CheckedForecaster:
+    """A plug-in forecaster whose every output is checked against the contract
+    (:func:`predictor.contract.check_forecast`): a wrong shape, a non-floating dtype or NaN/inf
+    is a ``ValueError`` naming the plug-in, never passed on. ``name`` is what ``predictor.type``
+    called it."""
+
+    def __init__(self, inner: Forecaster, name: str, horizon: int) -> None:
+        self.inner = inner
+        self.name = name
+        self.horizon = horizon
+
+    def predict(
+        self, histories: np.ndarray, num_samples: int, rng: np.random.Generator,
+        observed: np.ndarray | None = None,
+    ) -> np.ndarray:
+        out = self.inner.predict(histories, num_samples, rng, observed=observed)
+        return check_forecast(out, len(histories), num_samples, self.name, horizon=self.horizon)
 
 
 class MemoForecaster:
@@ -87,7 +107,15 @@ class GroundTruthForecaster:
 
 
 def make_forecaster(cfg: PredictorConfig, scene: str) -> Forecaster | GroundTruthForecaster | None:
-    """The forecaster for an env of ``scene``; ``None`` for ``type: none``."""
+    """The forecaster for an env of ``scene``; ``None`` for ``type: none``. A plug-in ``type``
+    is built by its factory with ``split=scene`` and ``cfg.options``, and checked
+    (:class:`CheckedForecaster`)."""
+    if not is_builtin_predictor(cfg.type):
+        from predictor.plugins import make_plugin
+
+        fc: Forecaster = CheckedForecaster(
+            make_plugin(cfg.type, split=scene, **cfg.options), cfg.type, cfg.horizon)
+        return MemoForecaster(fc) if cfg.memoise else fc
     if cfg.type == "none":
         return None
     if cfg.type == "ground_truth":  # reads the replay; nothing to memoise
@@ -95,7 +123,7 @@ def make_forecaster(cfg: PredictorConfig, scene: str) -> Forecaster | GroundTrut
     if cfg.type == "constant_velocity":
         from predictor.constant_velocity import ConstantVelocityPredictor
 
-        fc: Forecaster = ConstantVelocityPredictor(noise_std=cfg.noise_std, horizon=cfg.horizon)
+        fc = ConstantVelocityPredictor(noise_std=cfg.noise_std, horizon=cfg.horizon)
     elif cfg.type == "static":
         from predictor.constant_velocity import StaticPredictor
 

@@ -15,6 +15,7 @@ import numpy as np
 from gymnasium import spaces
 
 from crowdenv.envs.config import ScenarioConfig
+from predictor.contract import check_within
 
 PED_FEATURES = ("dx", "dy", "vx", "vy", "radius")  # [m], [m], [m/s], [m/s], [m]
 ROBOT_FEATURES = ("vx", "vy", "goal_dx", "goal_dy", "radius", "preferred_speed")
@@ -150,15 +151,21 @@ def pedestrian_entries(
 
 
 def forecast_entries(
-    cfg: ScenarioConfig, samples: np.ndarray, origin: np.ndarray, rot: np.ndarray
+    cfg: ScenarioConfig, samples: np.ndarray, origin: np.ndarray, rot: np.ndarray,
+    checked: str | None = None,
 ) -> dict[str, np.ndarray]:
     """``predictions`` (and with ``predictor.summary`` the per-step sample mean and covariance)
-    from the n observed pedestrians' world-frame ``samples`` (n, T, S, 2) [m]."""
+    from the n observed pedestrians' world-frame ``samples`` (n, T, S, 2) [m].
+
+    ``checked``: the name of a plug-in forecaster whose samples must lie within the clip: one
+    beyond ``observation.position_limit`` is a ``ValueError`` naming it instead of clipped."""
     o, p = cfg.observation, cfg.predictor
     lim = o.position_limit
     n = len(samples)
     pred = np.zeros((o.max_pedestrians, p.horizon, p.num_samples, 2), dtype=np.float32)
     pred[:n] = (samples - origin.astype(np.float32)) @ rot.astype(np.float32)
+    if checked is not None:
+        check_within(pred[:n], lim, checked)
     pred = clip_inplace(pred, lim)
     out = {"predictions": pred.reshape(-1)}
     if p.summary:
