@@ -1,0 +1,205 @@
+"""Outside forecasters: named by import path or entry point, built with the split and their own
+keys, their output checked at the boundary (a clear error naming them, never clipped)."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import sys
+import textwrap
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from predictor import MAX_SAMPLES, ForecasterProtocol, check_forecast
+from predictor.plugins import ENTRY_POINT_GROUP, installed_plugins, is_import_path, plugin_factory
+
+pytestmark = pytest.mark.usefixtures("real_data")
+
+MODULE = "outside_forecaster"  # a module the project has never seen, written per test
+PATH = f"{MODULE}:make"
+ENV_ID = "CrowdNav-ETH-v0"
+
+SOURCE = '''
+"""A forecaster from outside: everyone stays put, or one of several faults."""
+
+import numpy as np
+
+CALLS = []  # (split, options) of every factory call
+
+
+class StandStill:
+    def __init__(self, fault):
+        self.fault = fault
+
+    def predict(self, histories, num_samples, rng, observed=None):
+        h = np.asarray(histories, dtype=np.float64)
+        out = np.broadcast_to(h[:, -1][:, None, None, :], (len(h), 12, num_samples, 2))
+        out = out.astype(np.float32)
+        if self.fault == "shape":
+            return out[:, :11]
+        if self.fault == "int":
+            return out.astype(np.int64)
+        if self.fault in ("nan", "inf") and len(out):
+            out[0, 3, 0, 1] = np.nan if self.fault == "nan" else np.inf
+        if self.fault == "far":
+            out = out + np.float32(1000.0)
+        return out
+
+
+def make(split, fault=None, **options):
+    CALLS.append((split, dict(options, fault=fault)))
+    return StandStill(fault)
+'''
+
+
+@pytest.fixture()
+def outside(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    """``outside_forecaster`` importable from ``tmp_path`` for this test only."""
+    (tmp_path / f"{MODULE}.py").write_text(textwrap.dedent(SOURCE), encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield tmp_path
+    sys.modules.pop(MODULE, None)
+
+
+@pytest.fixture()
+def installed(outside: Path) -> str:
+    """``outside_forecaster`` also installed as the entry point ``outside`` (a bare .dist-info)."""
+    info = outside / "outside_forecaster-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: outside-forecaster\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[{ENTRY_POINT_GROUP}]\noutside = {PATH}\n")
+    importlib.invalidate_caches()
+    return "outside"
+
+
+def _calls() -> list:
+    return sys.modules[MODULE].CALLS
+
+
+def test_import_path_in_gym_make_passes_the_env_checker(outside: Path) -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(ENV_ID, predictor={"type": PATH})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=True)
+
+
+def test_the_observation_holds_the_plugins_samples(outside: Path) -> None:
+    """The stand-still plug-in fills the observation exactly as the built-in ``static`` does."""
+    plug = gym.make(ENV_ID, predictor={"type": PATH})
+    ref = gym.make(ENV_ID, predictor={"type": "static"})
+    for env in (plug, ref):
+        assert env.unwrapped.forecaster is not None
+    a, _ = plug.reset(seed=3, options={"window": "eval"})
+    b, _ = ref.reset(seed=3, options={"window": "eval"})
+    for _ in range(5):
+        assert all(np.array_equal(a[k], b[k]) for k in b)
+        assert np.abs(a["predictions"]).max() > 0  # pedestrians are there
+        a, *_ = plug.step(np.array([0.4, 0.1]))
+        b, *_ = ref.step(np.array([0.4, 0.1]))
+
+
+def test_the_factory_gets_the_split_and_the_extra_keys(outside: Path) -> None:
+    env = gym.make("CrowdNav-Hotel-v0", predictor={"type": PATH, "num_samples": 5, "width": 0.2,
+                                                   "layers": [3, 4]})
+    assert _calls() == [("hotel", {"width": 0.2, "layers": [3, 4], "fault": None})]
+    assert env.unwrapped.cfg.predictor.options == {"width": 0.2, "layers": [3, 4]}
+    obs, _ = env.reset(seed=0)
+    assert obs["predictions"].size == env.unwrapped.cfg.observation.max_pedestrians * 12 * 5 * 2
+
+
+def test_extra_keys_stay_errors_for_built_in_types() -> None:
+    with pytest.raises(ValueError, match="predictor.width"):
+        gym.make(ENV_ID, predictor={"type": "constant_velocity", "width": 0.2})
+
+
+def test_an_entry_point_name_works_in_gym_make(installed: str) -> None:
+    assert installed in installed_plugins()
+    env = gym.make(ENV_ID, predictor={"type": installed, "memoise": True})
+    obs, _ = env.reset(seed=1)
+    assert env.observation_space.contains(obs)
+    assert _calls()[-1][0] == "eth"
+
+
+def test_entry_points_load_lazily(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Listing the plug-ins loads none; building one loads only its own."""
+    loaded = []
+
+    class Point:
+        def __init__(self, name: str) -> None:
+            self.name, self.value = name, f"nowhere:{name}"
+
+        def load(self) -> object:
+            loaded.append(self.name)
+            return lambda split: object()
+
+    def entry_points(group: str) -> list:
+        assert group == ENTRY_POINT_GROUP
+        return [Point("a"), Point("b")]
+
+    monkeypatch.setattr(importlib.metadata, "entry_points", entry_points)
+    assert sorted(installed_plugins()) == ["a", "b"] and loaded == []
+    plugin_factory("b")
+    assert loaded == ["b"]
+
+
+@pytest.mark.parametrize(
+    "fault, match",
+    [("shape", "shape"), ("int", "dtype int64"), ("nan", "NaN"), ("inf", "inf"),
+     ("far", "beyond the \\+-50 m")],
+)
+def test_bad_output_is_an_error_naming_the_forecaster(outside: Path, fault: str, match: str) -> None:
+    env = gym.make(ENV_ID, predictor={"type": PATH, "fault": fault})
+    with pytest.raises(ValueError, match=f"forecaster '{PATH}' .*{match}"):
+        env.reset(seed=3, options={"window": "eval"})
+        for _ in range(20):
+            env.step(np.zeros(2))
+
+
+@pytest.mark.parametrize(
+    "samples, match",
+    [(np.zeros((3, 12, 4, 2)), "shape"), (np.zeros((2, 12, 4, 2), dtype=np.int32), "dtype"),
+     (np.full((2, 12, 4, 2), np.nan), "NaN"), (np.full((2, 12, 4, 2), -np.inf), "inf")],
+)
+def test_check_forecast_names_what_was_wrong(samples: np.ndarray, match: str) -> None:
+    with pytest.raises(ValueError, match=f"forecaster 'mine' .*{match}"):
+        check_forecast(samples, 2, 4, "mine")
+    good = np.zeros((2, 12, 4, 2), dtype=np.float32)
+    assert check_forecast(good, 2, 4, "mine") is good  # checked, never copied or altered
+
+
+@pytest.mark.parametrize("kind", ["constant_velocity", PATH])
+def test_num_samples_beyond_the_cap_is_refused_up_front(outside: Path, kind: str) -> None:
+    with pytest.raises(ValueError, match=f"predictor.num_samples.*{MAX_SAMPLES}"):
+        gym.make(ENV_ID, predictor={"type": kind, "num_samples": 10**7})
+    with pytest.raises(ValueError, match="predictor.num_samples"):
+        gym.make(ENV_ID, predictor={"type": kind, "num_samples": MAX_SAMPLES + 1})
+
+
+def test_an_unknown_name_lists_what_exists(installed: str) -> None:
+    with pytest.raises(ValueError, match="predictor.type: unknown forecaster 'kalmann'") as err:
+        gym.make(ENV_ID, predictor={"type": "kalmann"})
+    assert "social_implicit" in str(err.value) and "'outside'" in str(err.value)
+    assert "package.module:factory" in str(err.value)
+
+
+def test_import_path_errors_name_the_path() -> None:
+    with pytest.raises(ValueError, match="cannot import module 'no_such_module_anywhere'"):
+        gym.make(ENV_ID, predictor={"type": "no_such_module_anywhere:make"})
+    with pytest.raises(ValueError, match="has no 'nothing'"):
+        gym.make(ENV_ID, predictor={"type": "predictor.contract:nothing"})
+    assert is_import_path("a.b:c") and not is_import_path("a.b") and not is_import_path("a:")
+
+
+def test_built_in_forecasters_keep_the_protocol() -> None:
+    from predictor import ConstantVelocityPredictor, StaticPredictor
+
+    for fc in (ConstantVelocityPredictor(0.3), StaticPredictor()):
+        assert isinstance(fc, ForecasterProtocol)
+        out = fc.predict(np.zeros((2, 8, 2)), 3, np.random.default_rng(0), observed=np.array([8, 2]))
+        check_forecast(out, 2, 3, type(fc).__name__)
