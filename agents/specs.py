@@ -10,9 +10,11 @@ Specs:
   name, e.g. ``mpc:social_implicit@contingency``). The forecaster is an env ``predictor.type``
   (``social_implicit``, with an optional folder of ``<scene>.pt`` weights; ``official``;
   ``constant_velocity``, with an optional noise std [m/s], e.g. ``mpc:constant_velocity:0``;
-  ``static``; ``ground_truth``) or a diagnostic oracle of :data:`TRUTH_FOR_OBSERVED`
+  ``static``; ``ground_truth``), a diagnostic oracle of :data:`TRUTH_FOR_OBSERVED`
   (Social-Implicit, except that people observed for so many frames get their recorded future;
-  option: a weight w in [0, 1], their samples' errors scaled by 1 - w instead);
+  option: a weight w in [0, 1], their samples' errors scaled by 1 - w instead), or a plug-in
+  forecaster (:mod:`predictor.plugins`): an installed entry point's name or an import path,
+  ``mpc:package.module:factory``, built with its factory's defaults;
 * a PPO policy folder (``model.zip`` + ``config.yml`` holding the observation pipeline it was
   trained with; a training run folder works too: its ``best_model.zip`` is used, with a note on
   stderr), optionally followed by ``@<oracle>[:<weight>]`` for a Social-Implicit policy: that
@@ -38,6 +40,7 @@ from agents.ppo.pipeline import env_overrides, wrap_pipeline
 from agents.settings import parse_settings
 from crowdenv.envs.config import PredictorType
 from crowdenv.ids import SCENE_ENV_IDS
+from predictor.plugins import installed_plugins, is_import_path, unknown_forecaster_message
 
 BASELINES = ("goal", "orca", "stand_still")  #: env without forecasts
 PLANNERS = ("privileged",)  #: env without forecasts; reads the replay
@@ -155,9 +158,13 @@ def mpc_predictor(spec: str, scene: str | None = None) -> dict[str, Any]:
     parts = spec.partition("@")[0].split(":")
     if parts[0] == "mpc" and len(parts) == 2 and parts[1] == "none":
         raise ValueError(f"policy {spec!r}: the MPC on the observed velocities is mpc:constant_velocity:0")
+    plugin = _plugin_name(parts)
+    if plugin is not None:
+        return {"type": plugin}
     if parts[0] != "mpc" or len(parts) not in (2, 3) or parts[1] not in MPC_FORECASTERS:
         raise ValueError(f"policy {spec!r}: expected mpc:<forecaster>[:<noise_std>|:<weights folder>] "
-                         f"with forecaster one of {MPC_FORECASTERS}")
+                         f"with forecaster one of {MPC_FORECASTERS}, an installed plug-in or an import "
+                         f"path; {unknown_forecaster_message(':'.join(parts[1:]), MPC_FORECASTERS)}")
     if parts[1] in TRUTH_FOR_OBSERVED:
         return {"type": "social_implicit",
                 **oracle_override(parts[1], parts[2] if len(parts) == 3 else None, spec)}
@@ -182,6 +189,19 @@ def mpc_predictor(spec: str, scene: str | None = None) -> dict[str, Any]:
     if parts[1] in ("ground_truth", "static"):
         override["num_samples"] = 1  # deterministic: one sample carries everything
     return override
+
+
+def _plugin_name(parts: list[str]) -> str | None:
+    """The plug-in forecaster an ``mpc:`` spec's ``:``-separated parts name (an entry point, or
+    the import path ``module:factory`` spread over two parts), or None."""
+    if parts[0] != "mpc" or len(parts) not in (2, 3) or parts[1] in MPC_FORECASTERS:
+        return None
+    name = ":".join(parts[1:])
+    if len(parts) == 3 and is_import_path(name):
+        return name
+    if len(parts) == 2 and name in installed_plugins():
+        return name
+    return None
 
 
 def policy_folders(root: Path = POLICIES_DIR) -> list[Path]:
@@ -232,7 +252,7 @@ def policy_label(spec: str) -> str:
         p, option = mpc_predictor(spec), spec.partition("@")[0].split(":")[2:]
         extra = (f", {oracle_note(p)}" if "truth_for_observed" in p
                  else f", noise {p['noise_std']:g} m/s" if "noise_std" in p
-                 else f", weights {option[0]}" if option else "")
+                 else f", weights {option[0]}" if option and p["type"] == "social_implicit" else "")
         for item in _split_settings(spec.partition("@")[2]) if "@" in spec else []:
             if item in PRESETS:
                 extra += f", {item}"

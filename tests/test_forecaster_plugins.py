@@ -203,3 +203,25 @@ def test_built_in_forecasters_keep_the_protocol() -> None:
         assert isinstance(fc, ForecasterProtocol)
         out = fc.predict(np.zeros((2, 8, 2)), 3, np.random.default_rng(0), observed=np.array([8, 2]))
         check_forecast(out, 2, 3, type(fc).__name__)
+
+
+def test_mpc_specs_name_plugins(installed: str) -> None:
+    from agents.specs import mpc_predictor, policy_label
+
+    assert mpc_predictor(f"mpc:{PATH}") == {"type": PATH}
+    assert mpc_predictor(f"mpc:{PATH}@contingency") == {"type": PATH}
+    assert mpc_predictor(f"mpc:{installed}") == {"type": installed}
+    assert policy_label(f"mpc:{PATH}") == f"MPC ({PATH})"
+    with pytest.raises(ValueError, match="unknown forecaster 'kalmann'.*'outside'"):
+        mpc_predictor("mpc:kalmann")
+
+
+def test_evaluate_runs_the_mpc_on_a_plugin(outside: Path, tmp_path: Path) -> None:
+    """``agents/evaluate.py --policies mpc:<import path>`` (and its contingency planner)."""
+    from agents.evaluate import main
+
+    specs = [f"mpc:{PATH}", f"mpc:{PATH}@contingency"]
+    rows = main(["--scenes", "eth", "--episodes", "2", "--out", str(tmp_path / "eval"),
+                 "--policies", *specs])
+    assert [r["spec"] for r in rows] == specs and all(r["episodes"] == 2 for r in rows)
+    assert _calls() and all(split == "eth" for split, _ in _calls())
