@@ -52,6 +52,7 @@ from agents.ppo.split_vec_env import AUTO_LOCAL_MAX_CPUS, VEC_ENV_KINDS, build_v
 from agents.settings import merge, merge_settings, parse_settings
 from agents.specs import planner_settings
 from crowdenv.envs.config import SOCIAL_IMPLICIT_TYPES
+from predictor.plugins import is_plugin, unknown_forecaster_message
 
 HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
 EVAL_SEED = 1_000_000  # evaluation-callback episode seeds (disjoint from evaluate.py's 0..N-1)
@@ -192,6 +193,13 @@ def default_predictor(scene: str) -> str:
     return "social_implicit" if shipped_weights(scene).is_file() else "constant_velocity"
 
 
+def predictor_name(name: str) -> str:
+    """``--predictor``: a built-in forecaster, ``auto`` or a plug-in name (not loaded here)."""
+    if name == "auto" or name in PREDICTORS or is_plugin(name):
+        return name
+    raise argparse.ArgumentTypeError(unknown_forecaster_message(name, (*PREDICTORS, "auto")))
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--env", default="CrowdNav-ETH-v0", help="registered env id")
@@ -202,10 +210,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n-envs", type=int, default=None, help="envs (default: one per core; see --vec-env)")
     ap.add_argument(
-        "--predictor", choices=(*PREDICTORS, "auto"), default="auto",
-        help="forecaster whose mean/covariance the policy sees ('official': the authors' Social-Implicit "
-        "checkpoint from the data folder, never copied into the run; 'none': the no-forecast ablation; "
-        "'auto': social_implicit if its weights for the scene exist, else constant_velocity)",
+        "--predictor", type=predictor_name, default="auto",
+        help=f"forecaster whose mean/covariance the policy sees: one of {', '.join(PREDICTORS)}, auto, "
+        "or a plug-in forecaster (an installed entry point's name or package.module:factory) "
+        "('official': the authors' Social-Implicit checkpoint from the data folder, never copied into "
+        "the run; 'none': the no-forecast ablation; 'auto': social_implicit if its weights for the "
+        "scene exist, else constant_velocity)",
     )
     ap.add_argument("--out", type=Path, default=None, help="run folder")
     ap.add_argument("--vec-env", choices=("auto", *VEC_ENV_KINDS), default="auto",
@@ -349,7 +359,8 @@ def main(argv: list[str] | None = None) -> Path:
     env_id, hp, pipeline, pretrain_cfg = run.env_id, run.hp, run.pipeline, run.pretrain
     timesteps, n_envs, eval_freq, eval_episodes = run.timesteps, run.n_envs, run.eval_freq, run.eval_episodes
     planner_costs, memo, warm, critic_warmup = run.planner_costs, run.memo, run.warm, run.critic_warmup
-    out = args.out or RUNS_DIR / "ppo" / f"{env_id}_{args.predictor}_seed{args.seed}"
+    predictor_label = args.predictor.replace(":", "-")  # an import path's colon kept out of the path
+    out = args.out or RUNS_DIR / "ppo" / f"{env_id}_{predictor_label}_seed{args.seed}"
     out.mkdir(parents=True, exist_ok=True)
     log = Tee(out / "train_log")
     probe = make_env(env_id, pipeline)

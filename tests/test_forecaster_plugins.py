@@ -225,3 +225,37 @@ def test_evaluate_runs_the_mpc_on_a_plugin(outside: Path, tmp_path: Path) -> Non
                  "--policies", *specs])
     assert [r["spec"] for r in rows] == specs and all(r["episodes"] == 2 for r in rows)
     assert _calls() and all(split == "eth" for split, _ in _calls())
+
+
+def test_train_ppo_resolves_a_plugin_predictor(outside: Path) -> None:
+    """``train_ppo.py --predictor <import path>``: the run's pipeline observes the plug-in."""
+    from agents.ppo.pipeline import make_env
+    from agents.train_ppo import parse_args, resolve_run
+
+    run = resolve_run(parse_args(["--recipe", "behaviour_cloning", "--predictor", PATH]))
+    assert run.pipeline["predictor"]["type"] == PATH and not run.memo
+    env = make_env(run.env_id, run.pipeline, window="eval")
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs) and "prediction_mean" in obs
+    with pytest.raises(SystemExit):
+        parse_args(["--predictor", "kalmann"])
+
+
+@pytest.mark.slow
+def test_train_ppo_trains_on_a_plugin(outside: Path, tmp_path: Path) -> None:
+    """A short run by path, the plug-in importable in it through PYTHONPATH only."""
+    import os
+    import subprocess
+
+    import yaml
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "run"
+    cmd = [sys.executable, str(root / "agents" / "train_ppo.py"), "--recipe", "behaviour_cloning",
+           "--predictor", PATH, "--timesteps", "512", "--n-envs", "1", "--eval-freq", "512",
+           "--eval-episodes", "1", "--pretrain", "none", "--out", str(out), "--no-progress"]
+    env = {**os.environ, "PYTHONPATH": str(outside)}
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    cfg = yaml.safe_load((out / "config.yml").read_text())
+    assert cfg["pipeline"]["predictor"]["type"] == PATH

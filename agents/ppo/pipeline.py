@@ -32,6 +32,7 @@ from agents.ppo.candidate_actions import ACTION_MODES, CandidateActions, action_
 from agents.ppo.planner_features import CHOICE_KEY, COSTS_KEY, PlannerFeatures
 from crowdenv.envs.config import PredictorType
 from crowdenv.ids import ENV_IDS
+from predictor.plugins import is_plugin, unknown_forecaster_message
 
 SCENES = ENV_IDS  #: env id -> scene
 #: the forecasters a PPO policy may observe: the env's predictor types but the oracle-like ones
@@ -66,8 +67,8 @@ def pipeline_for(
     clouds, or on the observed velocities for ``none``; ``planner``: settings of that MPC
     replacing its defaults (:func:`agents.planners.mpc_params`; stored as the pipeline's
     ``planner`` entry when not empty)."""
-    if predictor not in PREDICTORS:
-        raise ValueError(f"predictor: expected one of {PREDICTORS}, got {predictor!r}")
+    if predictor not in PREDICTORS and not is_plugin(predictor):
+        raise ValueError(f"predictor: {unknown_forecaster_message(predictor, PREDICTORS)}")
     actions = action_mode(actions)
     _check_actions(actions, planner_costs)
     if planner and not planner_costs:
