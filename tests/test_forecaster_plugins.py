@@ -32,13 +32,16 @@ CALLS = []  # (split, options) of every factory call
 
 
 class StandStill:
-    def __init__(self, fault):
+    def __init__(self, fault, noise=0.0):
         self.fault = fault
+        self.noise = noise  # [m] std of each sample's offset
 
     def predict(self, histories, num_samples, rng, observed=None):
         h = np.asarray(histories, dtype=np.float64)
         out = np.broadcast_to(h[:, -1][:, None, None, :], (len(h), 12, num_samples, 2))
         out = out.astype(np.float32)
+        if self.noise:
+            out = out + (self.noise * rng.standard_normal(out.shape)).astype(np.float32)
         if self.fault == "shape":
             return out[:, :11]
         if self.fault == "int":
@@ -53,6 +56,11 @@ class StandStill:
 def make(split, fault=None, **options):
     CALLS.append((split, dict(options, fault=fault)))
     return StandStill(fault)
+
+
+def make_noisy(split):
+    CALLS.append((split, {}))
+    return StandStill(None, noise=0.3)
 '''
 
 
@@ -259,3 +267,20 @@ def test_train_ppo_trains_on_a_plugin(outside: Path, tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr[-3000:]
     cfg = yaml.safe_load((out / "config.yml").read_text())
     assert cfg["pipeline"]["predictor"]["type"] == PATH
+
+
+@pytest.mark.parametrize("protocol", ["table1", "online"])
+def test_predictor_evaluate_takes_a_plugin(outside: Path, tmp_path: Path, protocol: str) -> None:
+    """``python -m predictor.evaluate --forecaster <import path>``, both protocols."""
+    import json
+
+    from predictor.evaluation.cli import main
+
+    name = f"{MODULE}:make_noisy"
+    main(["--forecaster", name, "--protocol", protocol, "--split", "hotel", "--bon-samples", "5",
+          "--dist-samples", "20", "--max-dist-scenes", "3", "--out", str(tmp_path / "out")])
+    result = json.loads(next((tmp_path / "out").glob(f"{protocol}*hotel.json")).read_text())
+    res = result["results"]
+    row = res[name]["hotel"] if protocol == "table1" else res["hotel"][name]["all"]
+    assert 0 < row["ade"] < 5 and np.isfinite(row["kde"])
+    assert _calls() == [("hotel", {})]

@@ -44,7 +44,11 @@ def main(argv: list[str] | None = None) -> None:
                         "(0: the deterministic model path)")
     p.add_argument("--models", default=None,
                    help="comma list of ours, official (table1 default ours,official) and cv "
-                        "(online default ours,official,cv)")
+                        "(online default ours,official,cv); plug-in forecaster names too")
+    p.add_argument("--forecaster", action="append", default=None, metavar="NAME",
+                   help="a forecaster to evaluate (repeatable): an installed plug-in's entry-point "
+                        "name, an import path package.module:factory, or a --models name; "
+                        "evaluated after --models, or alone when --models is not given")
     p.add_argument("--bon-draws", type=int, default=1,
                    help="online only: average each point's best-of-N ADE/FDE over this many "
                         "independent draws and report each bin's standard error and ours - CV "
@@ -71,6 +75,8 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"--full-noise: a factor >= 0, --protocol online only; got {a.full_noise}")
     if a.bon_draws < 1 or (a.bon_draws > 1 and a.protocol != "online"):
         raise SystemExit(f"--bon-draws: an integer >= 1, > 1 with --protocol online only; got {a.bon_draws}")
+    if a.forecaster:
+        a.models = ",".join([*([a.models] if a.models else []), *a.forecaster])
     torch.set_num_threads(a.threads)
     splits = list(SPLITS) if a.split == "all" else a.split.split(",")
     for s in splits:

@@ -11,8 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from predictor.constant_velocity import ConstantVelocityPredictor
+from predictor.contract import check_forecast
 from predictor.evaluation.budget import SampleBudget
 from predictor.evaluation.online import BINS, compare_bins, evaluate_online, load_points
+from predictor.plugins import is_plugin, make_plugin, unknown_forecaster_message
 
 MODEL_LABELS = {"ours": "ours", "official": "official", "cv": "CV"}
 
@@ -39,7 +41,16 @@ def _sampler(name: str, split: str, a: argparse.Namespace):
     if name == "cv":
         cv = ConstantVelocityPredictor(noise_std=a.cv_noise)
         return cv.predict
-    raise SystemExit(f"unknown model {name!r}; expected ours, official, cv")
+    if is_plugin(name):  # built for the split; every output checked against the contract
+        fc = make_plugin(name, split=split)
+
+        def checked(histories: np.ndarray, num_samples: int, rng: np.random.Generator,
+                    observed: np.ndarray | None = None) -> np.ndarray:
+            out = fc.predict(histories, num_samples, rng, observed=observed)
+            return check_forecast(out, len(histories), num_samples, name)
+
+        return checked
+    raise SystemExit(f"online: {unknown_forecaster_message(name, tuple(MODEL_LABELS))}")
 
 
 def _cell(r: dict[str, float]) -> str:
@@ -56,7 +67,7 @@ def split_table(split: str, res: dict[str, dict[str, dict[str, float]]]) -> str:
     models = list(res)
     first = res[models[0]]
     lines = [f"| {split}: observed frames | points (scenes) | "
-             + " | ".join(MODEL_LABELS[m] for m in models) + " |",
+             + " | ".join(MODEL_LABELS.get(m, m) for m in models) + " |",
              "|---|---|" + "---|" * len(models)]
     for key in [str(b) for b in BINS] + ["all"]:
         label = "pooled" if key == "all" else ("8 (full)" if key == "8" else key)
@@ -69,7 +80,7 @@ def summary_table(all_res: dict[str, dict[str, dict[str, dict[str, float]]]]) ->
     """Markdown: pooled and short-history (1-7 frames ADE/FDE) rows per split."""
     splits = list(all_res)
     models = list(all_res[splits[0]])
-    head = "| split | points | " + " | ".join(f"{MODEL_LABELS[m]} pooled" for m in models) + " |"
+    head = "| split | points | " + " | ".join(f"{MODEL_LABELS.get(m, m)} pooled" for m in models) + " |"
     lines = [head, "|---|---|" + "---|" * len(models)]
     for s in splits:
         r = all_res[s]
@@ -122,7 +133,7 @@ def plot_bins(all_res: dict[str, dict], path: Path) -> None:
         for m, r in all_res[s].items():
             for i, key in enumerate(keys):
                 axes[i, j].plot(x, [r[str(b)].get(key, np.nan) for b in BINS], marker="o", ms=3,
-                                label=MODEL_LABELS[m])
+                                label=MODEL_LABELS.get(m, m))
         axes[0, j].set_title(s)
         axes[1, j].set_yscale("log")
         axes[2, j].axhline(0.9, color="grey", lw=0.8, ls="--")  # calibrated

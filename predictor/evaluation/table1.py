@@ -24,9 +24,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from predictor.contract import ForecasterProtocol, check_forecast
 from predictor.evaluation.budget import DEFAULT_BUDGET, SampleBudget
+from predictor.history import OBS_LEN
 from predictor.inference import Forecaster, load_official, load_pretrained
 from predictor.model import SocialImplicit
+from predictor.plugins import is_plugin, make_plugin, unknown_forecaster_message
 from predictor.windows import SceneSet, load_scenes, prepare_batch
 
 #: The paper's Social-Implicit row of Table 1: ADE, FDE, AMD, AMV, KDE.
@@ -95,6 +98,27 @@ def iter_samples(
         i = j
 
 
+def iter_forecaster_samples(
+    forecaster: ForecasterProtocol,
+    scenes: SceneSet,
+    num_samples: int,
+    *,
+    seed: int = 0,
+    scene_stride: int = 1,
+    name: str = "forecaster",
+) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """What :func:`iter_samples` yields, one scene at a time, from any forecaster's ``predict``
+    (absolute histories of the scene's agents, every draw from one generator seeded with
+    ``seed``; each output checked against the contract, naming ``name``)."""
+    rng = np.random.default_rng(seed)
+    for q in range(0, len(scenes), scene_stride):
+        pos = scenes.scene(q).astype(np.float64)  # (N, 20, 2) [m]
+        out = forecaster.predict(pos[:, :OBS_LEN], num_samples, rng, observed=None)
+        smp = check_forecast(out, len(pos), num_samples, name).astype(np.float64)
+        gt = pos[:, OBS_LEN:]  # (N, 12, 2)
+        yield gt.transpose(1, 0, 2)[None], smp.transpose(1, 0, 2, 3)[None], np.ones((1, len(pos)), bool)
+
+
 @dataclass
 class SplitResult:
     """Metrics of one model on one split: ADE/FDE pooled over agents (best of N), AMD/AMV/KDE
@@ -114,26 +138,35 @@ class SplitResult:
 
 
 def evaluate_model(
-    model: SocialImplicit,
+    model: SocialImplicit | ForecasterProtocol,
     scenes: SceneSet,
     budget: SampleBudget = DEFAULT_BUDGET,
     *,
     shift: float = 0.0,
     with_distribution: bool = True,
     scene_stride: int = 1,
+    name: str = "forecaster",
 ) -> SplitResult:
     """Best-of-``budget.bon_samples`` ADE/FDE and AMD/AMV/KDE from ``budget.dist_samples``
-    samples, seeded by ``budget.seed``.
+    samples, seeded by ``budget.seed``, of the Social-Implicit ``model`` or of any forecaster
+    (a plug-in, called as the contract says and named ``name`` in errors).
 
     ``shift`` [m] is added to every sample's x and y (the paper's shift experiment,
     ``experiments/shift_sensitivity.py``);
     ``scene_stride`` > 1 uses every n-th test scene for AMD/AMV/KDE only (to save time).
     """
     bon, scene_dist, _ = _metric_functions()
+    if isinstance(model, SocialImplicit):
+        draw = iter_samples
+    else:
+        def draw(_: object, scenes: SceneSet, num_samples: int, *, seed: int = 0,
+                 max_agents: int = 0, scene_stride: int = 1) -> Iterator:
+            return iter_forecaster_samples(model, scenes, num_samples, seed=seed,
+                                           scene_stride=scene_stride, name=name)
     t0 = time.perf_counter()
     ade_sum = fde_sum = 0.0
     agents = 0
-    for gt, smp, m in iter_samples(model, scenes, budget.bon_samples, seed=budget.seed):
+    for gt, smp, m in draw(model, scenes, budget.bon_samples, seed=budget.seed):
         a, f = bon(gt, smp + shift, mask=m)
         n = int(m.sum())
         ade_sum += a * n
@@ -144,8 +177,8 @@ def evaluate_model(
     if with_distribution and budget.dist_samples > 0:
         amds, amvs, kdes = [], [], []
         for q, (gt, smp, m) in enumerate(
-            iter_samples(model, scenes, budget.dist_samples, seed=budget.seed + 1, max_agents=64,
-                         scene_stride=scene_stride)
+            draw(model, scenes, budget.dist_samples, seed=budget.seed + 1, max_agents=64,
+                 scene_stride=scene_stride)
         ):
             d_amd, d_amv, d_kde = scene_dist(gt, smp + shift * m[:, None, :, None, None], m,
                                              budget.seed + q)
@@ -197,13 +230,32 @@ def _cache_key(name: str, split: str, model: SocialImplicit, a: argparse.Namespa
     return h.hexdigest()[:16]
 
 
+def _print_row(name: str, split: str, d: dict) -> None:
+    print(f"{name:8s} {split:6s} ADE/FDE {d['ade']:.3f}/{d['fde']:.3f}  AMD/AMV "
+          f"{d['amd']:.3f}/{d['amv']:.3f}  KDE {d['kde']:.2f}  ({d['agents']} agents; "
+          f"AMD/AMV/KDE on {d.get('scenes', '?')} of {d.get('test_scenes', '?')} scenes; "
+          f"{d['seconds']:.0f} s)", flush=True)
+
+
+def _plugin_row(name: str, split: str, a: argparse.Namespace) -> dict:
+    """The Table-1 metrics of plug-in forecaster ``name`` (built for ``split``)."""
+    fc = make_plugin(name, split=split)
+    scenes = load_scenes(split, "test")
+    stride = a.scene_stride
+    if a.max_dist_scenes > 0:
+        stride = max(stride, math.ceil(len(scenes) / a.max_dist_scenes))
+    r = evaluate_model(fc, scenes, SampleBudget.from_args(a), scene_stride=stride, name=name)
+    return {**dict(zip(KEYS, r.row(), strict=True)), "agents": r.agents, "scenes": r.scenes,
+            "scene_stride": stride, "test_scenes": len(scenes), "seconds": round(r.seconds, 1)}
+
+
 def run_table1(a: argparse.Namespace, splits: list[str]) -> dict:
     """The Table-1 evaluation of the ``--protocol table1`` arguments ``a`` on ``splits``: prints
     and writes the table (``<out>/table1_<splits>.{md,json}``); returns the results."""
     models = [m.strip() for m in (a.models or "ours,official").split(",") if m.strip()]
     for m in models:
-        if m not in ("ours", "official"):
-            raise SystemExit(f"unknown model {m!r} for table1; expected ours, official")
+        if m not in ("ours", "official") and not is_plugin(m):
+            raise SystemExit(f"table1: {unknown_forecaster_message(m, ('ours', 'official'))}")
     *_, source = _metric_functions()
     print(f"metrics: {source}")
     def ours(split: str) -> Forecaster:
@@ -216,10 +268,16 @@ def run_table1(a: argparse.Namespace, splits: list[str]) -> dict:
     results: dict[str, dict[str, tuple[float, ...]]] = {}
     details: dict[str, dict[str, dict]] = {}
     for name in models:
-        label = {"ours": "Social-Implicit (ours)", "official": "official checkpoint"}[name]
+        label = {"ours": "Social-Implicit (ours)", "official": "official checkpoint"}.get(name, name)
         results[label] = {}
         details[name] = {}
         for s in splits:
+            if name not in loaders:  # a plug-in: evaluated through its predict, never cached
+                d = _plugin_row(name, s, a)
+                results[label][s] = tuple(d[k] for k in KEYS)
+                details[name][s] = d
+                _print_row(name, s, d)
+                continue
             fc = loaders[name](s)
             model = fc.model
             scenes = load_scenes(s, "test")
@@ -242,10 +300,7 @@ def run_table1(a: argparse.Namespace, splits: list[str]) -> dict:
                 cache.write_text(json.dumps(d, indent=2))
             results[label][s] = tuple(d[k] for k in KEYS)
             details[name][s] = d
-            print(f"{name:8s} {s:6s} ADE/FDE {d['ade']:.3f}/{d['fde']:.3f}  AMD/AMV "
-                  f"{d['amd']:.3f}/{d['amv']:.3f}  KDE {d['kde']:.2f}  ({d['agents']} agents; "
-                  f"AMD/AMV/KDE on {d.get('scenes', '?')} of {d.get('test_scenes', '?')} scenes; "
-                  f"{d['seconds']:.0f} s)", flush=True)
+            _print_row(name, s, d)
         if len(splits) > 1:
             results[label]["mean"] = tuple(
                 float(np.mean([results[label][s][i] for s in splits])) for i in range(5)
