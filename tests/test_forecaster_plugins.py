@@ -284,3 +284,25 @@ def test_predictor_evaluate_takes_a_plugin(outside: Path, tmp_path: Path, protoc
     row = res[name]["hotel"] if protocol == "table1" else res["hotel"][name]["all"]
     assert 0 < row["ade"] < 5 and np.isfinite(row["kde"])
     assert _calls() == [("hotel", {})]
+
+
+@pytest.mark.slow
+def test_ray_workers_get_the_name_not_the_object(outside: Path, tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """``agents/evaluate.py --ray``: each worker builds the plug-in from its name (importable
+    there through PYTHONPATH), and the rows equal the serial run's."""
+    ray = pytest.importorskip("ray")
+    from agents.evaluate import main
+
+    monkeypatch.setenv("PYTHONPATH", str(outside))  # the workers' path; the driver's is set already
+    if ray.is_initialized():
+        ray.shutdown()
+    args = ["--scenes", "eth", "--episodes", "2", "--policies", f"mpc:{PATH}"]
+    serial = main([*args, "--out", str(tmp_path / "serial")])
+    try:
+        sharded = main([*args, "--out", str(tmp_path / "ray"), "--ray", "--num-cpus", "2",
+                        "--chunk-episodes", "1"])
+    finally:
+        ray.shutdown()
+    keys = ("success", "collision", "timeout", "episodes")
+    assert [[r[k] for k in keys] for r in sharded] == [[r[k] for k in keys] for r in serial]
