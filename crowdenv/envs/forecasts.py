@@ -4,23 +4,16 @@ factory (:func:`make_forecaster`), configured by the scenario's ``predictor`` se
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from crowdenv.envs.config import SOCIAL_IMPLICIT_TYPES, PredictorConfig, is_builtin_predictor
 from crowdenv.sim.replay import PedestrianReplay
-from predictor.contract import check_forecast
+from predictor.contract import ForecasterProtocol, check_forecast
 
-
-class Forecaster(Protocol):
-    def predict(
-        self, histories: np.ndarray, num_samples: int, rng: np.random.Generator,
-        observed: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """Absolute histories (N, 8, 2) [m] (padded by ``predictor.history``) and the frames
-        actually observed (N,) -> sample positions (N, horizon, S, 2) [m]."""
-        ...
+#: what the env calls: the one forecaster contract (:mod:`predictor.contract`)
+Forecaster = ForecasterProtocol
 
 
 class CheckedForecaster:
