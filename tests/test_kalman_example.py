@@ -196,3 +196,24 @@ def test_the_package_installs_into_a_fresh_venv_with_its_entry_point(tmp_path: P
                          text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-3000:]
     assert "kalman ok" in run.stdout
+
+
+@pytest.mark.usefixtures("real_data")
+def test_the_example_fills_the_env_observation_by_import_path(kalman) -> None:  # noqa: ANN001
+    """The example as a plug-in of ``gym.make``, its extra keys reaching the factory."""
+    import warnings
+
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import crowdenv  # noqa: F401
+
+    env = gym.make("CrowdNav-ETH-v0", predictor={"type": "kalman_forecaster:make_forecaster",
+                                                 "q": 0.04, "r": 1e-4})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=0, options={"window": "eval"})
+    for _ in range(5):
+        obs, *_ = env.step(np.zeros(2, dtype=np.float32))
+    assert np.isfinite(obs["predictions"]).all() and np.abs(obs["predictions"]).max() > 0
