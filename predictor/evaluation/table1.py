@@ -99,13 +99,8 @@ def iter_samples(
 
 
 def iter_forecaster_samples(
-    forecaster: ForecasterProtocol,
-    scenes: SceneSet,
-    num_samples: int,
-    *,
-    seed: int = 0,
-    scene_stride: int = 1,
-    name: str = "forecaster",
+    forecaster: ForecasterProtocol, scenes: SceneSet, num_samples: int, *, name: str = "forecaster",
+    seed: int = 0, scene_stride: int = 1,
 ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """What :func:`iter_samples` yields, one scene at a time, from any forecaster's ``predict``
     (absolute histories of the scene's agents, every draw from one generator seeded with

@@ -30,14 +30,8 @@ class SocialStgcnnForecaster:
     def __init__(self, model: SocialStgcnn, *, name: str = "social-stgcnn") -> None:
         self.model = model.float().eval()
         self.name = name
-
-    @property
-    def obs_len(self) -> int:
-        return self.model.t_obs
-
-    @property
-    def horizon(self) -> int:
-        return self.model.t_pred
+        self.obs_len: int = model.t_obs  #: observed steps [0.4 s]
+        self.horizon: int = model.t_pred  #: predicted steps [0.4 s]
 
     def distribution(self, histories: object) -> np.ndarray:
         """The network's raw output (N, 12, 5) float32 for histories (N, 8, 2) [m]: mu_x,
