@@ -1,4 +1,4 @@
-"""The 8+12 windows of the ETH/UCY leave-one-out splits, their npz cache, and model batches.
+"""The 8+12 windows of the ETH/UCY leave-one-out splits (and SDD), their npz cache, and model batches.
 
 A *window* is 20 consecutive annotation frames (8 observed + 12 future, 0.4 s apart) of one
 recording; a *scene* is the set of pedestrians present in all 20 frames of a window (windows
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from crowdenv.data import cache_dir, read_trajectories, split_files
+from crowdenv.data import FRAME_STEP, cache_dir, frame_step_of, read_trajectories, split_files
 from predictor.history import OBS_LEN, PRED_LEN
 
 SEQ_LEN = OBS_LEN + PRED_LEN
@@ -105,11 +105,12 @@ def build_scenes(
     seq_len: int = SEQ_LEN,
     stride: int = 1,
     min_agents: int = 2,
+    frame_step: int = FRAME_STEP,
 ) -> SceneSet:
-    """Cut every file into windows (no cache)."""
+    """Cut every file (frame ids stepping by ``frame_step``) into windows (no cache)."""
     chunks: list[np.ndarray] = []
     for f in files:
-        rec = read_trajectories(f)
+        rec = read_trajectories(f, frame_step=frame_step)
         chunks.extend(
             windows_of_recording(
                 rec.steps, rec.ped_ids, rec.xy, seq_len=seq_len, stride=stride,
@@ -132,9 +133,11 @@ def load_scenes(
     min_agents: int = 2,
     use_cache: bool = True,
 ) -> SceneSet:
-    """Scenes of ``split`` (eth, hotel, univ, zara1, zara2) and ``part`` (train, val, test).
+    """Scenes of ``split`` (eth, hotel, univ, zara1, zara2 or sdd) and ``part`` (train, val,
+    test).
 
-    Files come from :func:`crowdenv.data.split_files`; the result is cached as npz.
+    Files come from :func:`crowdenv.data.split_files`, read on the split's frame grid
+    (:func:`crowdenv.data.frame_step_of`); the result is cached as npz.
     """
     files = split_files(split, part)
     if not files:
@@ -145,7 +148,8 @@ def load_scenes(
     if use_cache and path.is_file():
         with np.load(path, allow_pickle=False) as z:
             return SceneSet(z["positions"], z["starts"])
-    scenes = build_scenes(files, stride=stride, min_agents=min_agents)
+    scenes = build_scenes(files, stride=stride, min_agents=min_agents,
+                          frame_step=frame_step_of(split))
     if use_cache:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.stem + ".tmp.npz")

@@ -1,6 +1,7 @@
-"""Parse the standard 4-column ETH/UCY annotation files (frame, ped_id, x [m], y [m]).
+"""Parse the standard 4-column annotation files (frame, ped_id, x [m], y [m]) of ETH/UCY and SDD.
 
-Frame ids step by :data:`FRAME_STEP` (10), one step being :data:`ANNOTATION_DT` = 0.4 s.
+Frame ids step by :data:`FRAME_STEP` (10) in ETH/UCY and by :data:`SDD_FRAME_STEP` (12) in the
+Stanford Drone Dataset files; one step is :data:`ANNOTATION_DT` = 0.4 s in both.
 Malformed input raises :class:`DataFormatError` naming the file and line; nothing is dropped.
 """
 
@@ -14,7 +15,8 @@ from typing import Final
 import numpy as np
 
 ANNOTATION_DT: Final[float] = 0.4  # [s] between two annotation frames
-FRAME_STEP: Final[int] = 10  # frame-id increment of one annotation step
+FRAME_STEP: Final[int] = 10  # frame-id increment of one ETH/UCY annotation step
+SDD_FRAME_STEP: Final[int] = 12  # frame-id increment of one SDD annotation step (30 fps video)
 #: [m] largest accepted |x| or |y|: the ETH/UCY and SDD files stay within 64 m of their origin,
 #: so anything beyond 10 km is a unit or parsing error (and would become a scene's bounds)
 MAX_ABS_COORDINATE: Final[float] = 1.0e4
@@ -34,8 +36,8 @@ class DataFormatError(ValueError):
 class Recording:
     """All pedestrian rows of one recording, sorted by (frame, ped_id).
 
-    ``steps`` are annotation-step indices (frame id // 10, so 0.4 s apart), ``ped_ids`` integer
-    ids, ``xy`` positions [m]. ``name`` is the file stem.
+    ``steps`` are annotation-step indices (frame id // frame step, so 0.4 s apart), ``ped_ids``
+    integer ids, ``xy`` positions [m]. ``name`` is the file stem.
     """
 
     name: str
@@ -84,16 +86,21 @@ def _parse_int(token: str, what: str, path: Path, lineno: int) -> int:
     return int(value)
 
 
-def read_trajectories(path: str | Path, *, check_gaps: bool = True) -> Recording:
-    """Read one ETH/UCY file (tab or whitespace separated).
+def read_trajectories(
+    path: str | Path, *, check_gaps: bool = True, frame_step: int = FRAME_STEP
+) -> Recording:
+    """Read one annotation file (tab or whitespace separated) whose frame ids step by
+    ``frame_step`` (:data:`FRAME_STEP` for ETH/UCY, :data:`SDD_FRAME_STEP` for SDD).
 
     Raises :class:`DataFormatError` (file and line) for a line that is not UTF-8 text, a wrong
     column count, a non-numeric or non-finite field, a coordinate beyond
-    :data:`MAX_ABS_COORDINATE`, a frame id not a multiple of 10, a duplicate (frame, ped) row, a track
-    with a gap (a pedestrian missing from frames inside its own track) when ``check_gaps``,
-    and an empty file; :class:`FileNotFoundError` for a missing file.
+    :data:`MAX_ABS_COORDINATE`, a frame id not a multiple of ``frame_step``, a duplicate
+    (frame, ped) row, a track with a gap (a pedestrian missing from frames inside its own
+    track) when ``check_gaps``, and an empty file; :class:`FileNotFoundError` for a missing file.
     """
     path = Path(path)
+    if isinstance(frame_step, bool) or not isinstance(frame_step, int) or frame_step < 1:
+        raise ValueError(f"frame_step must be a positive integer, got {frame_step!r}")
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such data file")
     rows: list[tuple[int, int, float, float]] = []
@@ -128,11 +135,11 @@ def read_trajectories(path: str | Path, *, check_gaps: bool = True) -> Recording
                         path, lineno, f"{axis} = {token} m is beyond +-{MAX_ABS_COORDINATE:g} m"
                     )
                 coords.append(value)
-            if frame % FRAME_STEP:
+            if frame % frame_step:
                 raise DataFormatError(
-                    path, lineno, f"frame id {frame} is not a multiple of {FRAME_STEP}"
+                    path, lineno, f"frame id {frame} is not a multiple of {frame_step}"
                 )
-            key = (frame // FRAME_STEP, ped)
+            key = (frame // frame_step, ped)
             if key in line_of:
                 raise DataFormatError(
                     path,
@@ -158,7 +165,7 @@ def read_trajectories(path: str | Path, *, check_gaps: bool = True) -> Recording
             raise DataFormatError(
                 path,
                 line_of[(after, ped)],
-                f"pedestrian {ped} jumps from frame {before * FRAME_STEP} to frame "
-                f"{after * FRAME_STEP} (a gap in its track)",
+                f"pedestrian {ped} jumps from frame {before * frame_step} to frame "
+                f"{after * frame_step} (a gap in its track)",
             )
     return Recording(path.stem, arr_steps, arr_ids, arr_xy)

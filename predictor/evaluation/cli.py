@@ -3,6 +3,7 @@ or the online protocol (:mod:`predictor.evaluation.online`, ``--protocol online`
 
     python -m predictor.evaluate --split eth            # one split
     python -m predictor.evaluate --split all            # all five and the mean
+    python -m predictor.evaluate --split sdd            # the paper's Table 2 (SDD, official)
     python -m predictor.evaluate --protocol online --split all   # as the env sees
 """
 
@@ -13,13 +14,15 @@ from pathlib import Path
 
 import torch
 
-from crowdenv.data.catalog import SPLITS
+from crowdenv.data.catalog import SDD_SPLIT, SPLITS
 from predictor.evaluation import budget
 
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--split", default="all", help="eth, hotel, univ, zara1, zara2 or all")
+    p.add_argument("--split", default="all",
+                   help="eth, hotel, univ, zara1, zara2 or all (the five); sdd (table1 only, "
+                        "alone, the authors' checkpoint: the paper's Table 2)")
     p.add_argument("--protocol", choices=["table1", "online"], default="table1",
                    help="table1: full-history 8+12 windows of the test part; online: every "
                         "annotation step, env padding, binned by observed frames")
@@ -79,9 +82,15 @@ def main(argv: list[str] | None = None) -> None:
         a.models = ",".join([*([a.models] if a.models else []), *a.forecaster])
     torch.set_num_threads(a.threads)
     splits = list(SPLITS) if a.split == "all" else a.split.split(",")
-    for s in splits:
-        if s not in SPLITS:
-            raise SystemExit(f"unknown split {s!r}; expected one of {SPLITS} or all")
+    if SDD_SPLIT in splits:
+        if splits != [SDD_SPLIT] or a.protocol != "table1":
+            raise SystemExit(f"--split {SDD_SPLIT}: on its own and with --protocol table1 only "
+                             f"(SDD is no env scene); got --split {a.split} --protocol {a.protocol}")
+    else:
+        for s in splits:
+            if s not in SPLITS:
+                raise SystemExit(f"unknown split {s!r}; expected one of {SPLITS}, all or "
+                                 f"{SDD_SPLIT}")
     if a.protocol == "online":
         from predictor.evaluation.online_report import run_online
 

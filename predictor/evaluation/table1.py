@@ -1,7 +1,8 @@
-"""Table-1 style evaluation of Social-Implicit on the ETH/UCY test parts.
+"""Table-1 style evaluation of Social-Implicit on the ETH/UCY test parts (and Table 2: SDD).
 
     python -m predictor.evaluate --split eth            # one split
     python -m predictor.evaluate --split all            # all five and the mean
+    python -m predictor.evaluate --split sdd            # the paper's Table 2 (official only)
 
 For every split and model (our shipped weights and the authors' checkpoints side by side):
 best-of-20 ADE/FDE [m], and AMD/AMV and KDE NLL from 1000 samples, using
@@ -24,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from crowdenv.data.catalog import SDD_SPLIT
 from predictor.contract import ForecasterProtocol, check_forecast
 from predictor.evaluation.budget import DEFAULT_BUDGET, SampleBudget
 from predictor.history import OBS_LEN
@@ -41,6 +43,8 @@ PAPER = {
     "zara2": (0.22, 0.43, 1.16, 0.106, 0.69),
     "mean": (0.33, 0.67, 1.63, 0.174, 1.85),
 }
+#: The paper's Social-Implicit row of Table 2 (the Stanford Drone Dataset), same order.
+PAPER_SDD = (0.47, 0.89, 2.83, 0.077, 3.89)
 KEYS = ("ade", "fde", "amd", "amv", "kde")
 _EVAL_VERSION = 1
 
@@ -247,7 +251,11 @@ def _plugin_row(name: str, split: str, a: argparse.Namespace) -> dict:
 def run_table1(a: argparse.Namespace, splits: list[str]) -> dict:
     """The Table-1 evaluation of the ``--protocol table1`` arguments ``a`` on ``splits``: prints
     and writes the table (``<out>/table1_<splits>.{md,json}``); returns the results."""
-    models = [m.strip() for m in (a.models or "ours,official").split(",") if m.strip()]
+    default_models = "official" if SDD_SPLIT in splits else "ours,official"
+    models = [m.strip() for m in (a.models or default_models).split(",") if m.strip()]
+    if SDD_SPLIT in splits and "ours" in models:
+        raise SystemExit("table1: --split sdd evaluates the authors' checkpoint only (--models "
+                         "official): there are no weights of ours for SDD")
     for m in models:
         if m not in ("ours", "official") and not is_plugin(m):
             raise SystemExit(f"table1: {unknown_forecaster_message(m, ('ours', 'official'))}")
@@ -300,7 +308,10 @@ def run_table1(a: argparse.Namespace, splits: list[str]) -> dict:
             results[label]["mean"] = tuple(
                 float(np.mean([results[label][s][i] for s in splits])) for i in range(5)
             )
-    results["paper (Table 1)"] = {s: PAPER[s] for s in splits}
+    if splits == [SDD_SPLIT]:
+        results["paper (Table 2)"] = {SDD_SPLIT: PAPER_SDD}
+    else:
+        results["paper (Table 1)"] = {s: PAPER[s] for s in splits}
     if len(splits) > 1:
         results["paper (Table 1)"]["mean"] = (
             PAPER["mean"] if len(splits) == 5 else tuple(
