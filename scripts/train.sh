@@ -3,10 +3,7 @@
 # agents/hyperparams/ppo.yml names for it (planner_scored), into runs/ppo/CrowdNav-ETH-v0_social_implicit_seed0.
 # Extra arguments go to agents/train_ppo.py (e.g. --recipe behaviour_cloning, --seed 1).
 set -euo pipefail
-# a relative data or cache folder means the one named where the command was given
-for var in CROWDNAV_DATA_DIR CROWDNAV_CACHE_DIR; do
-  if [ -n "${!var:-}" ] && [ "${!var#/}" = "${!var}" ]; then export "$var=$PWD/${!var}"; fi
-done
+. "$(dirname "$0")/absolute_data_dirs.sh"
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh none  # the package alone: the tests' extras are not needed here
 . .venv/bin/activate
