@@ -274,6 +274,14 @@ def load_pretrained(split: str, *, path: object = None) -> Forecaster:
     return Forecaster(model, name=f"ours-{split}", **meta)
 
 
+def load_model_alone(split: str, *, path: object = None) -> Forecaster:
+    """Our weights for ``split`` (:func:`load_pretrained`) without their corrections: the model
+    as trained, to tell what the model and what the calibration contribute (the plug-in
+    ``social_implicit_model``)."""
+    shipped = load_pretrained(split, path=path)
+    return Forecaster(shipped.model, name=f"ours-model-{split}")
+
+
 #: the meta keys of the corrections (the :class:`Forecaster` arguments of the same names)
 CORRECTION_KEYS = ("observed_noise", "velocity_noise", "recentre_weight", "speed_ref",
                    "crowd_speed_ref")

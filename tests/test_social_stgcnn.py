@@ -100,6 +100,7 @@ def test_sampling_is_seeded_and_shaped() -> None:
 
 def test_samples_follow_the_bivariate_gaussian_per_step() -> None:
     fc = _random_forecaster(1)
+    fc.max_speed = None  # the authors' sampling, unbounded
     h = _histories(3, seed=1)
     params = fc.distribution(h).astype(np.float64)  # (N, 12, 5)
     s = 20_000
@@ -115,6 +116,25 @@ def test_samples_follow_the_bivariate_gaussian_per_step() -> None:
     # the steps of one sample are independent draws
     lag = np.corrcoef(steps[0, 0, :, 0], steps[0, 1, :, 0])[0, 1]
     assert abs(lag) < 0.05
+
+
+def test_the_speed_bound_shortens_only_the_samples_beyond_it() -> None:
+    fc = _random_forecaster(1)
+    h = _histories(3, seed=1)
+    fc.max_speed = None
+    free = fc.predict(h, 2000, np.random.default_rng(0)).astype(np.float64) - h[:, -1, None, None]
+    fc.max_speed = 1.0  # [m/s]: low enough that some samples reach beyond it
+    bound = fc.predict(h, 2000, np.random.default_rng(0)).astype(np.float64) - h[:, -1, None, None]
+    reach = 1.0 * 0.4 * np.arange(1, 13)[None, :, None]
+    d_free, d_bound = np.linalg.norm(free, axis=-1), np.linalg.norm(bound, axis=-1)
+    far = d_free > reach
+    assert far.any() and (~far).any()
+    np.testing.assert_allclose(bound[~far], free[~far], atol=1e-5)  # the others as drawn
+    np.testing.assert_allclose(d_bound[far], np.broadcast_to(reach, far.shape)[far], rtol=1e-5)
+    cos = (bound[far] * free[far]).sum(-1) / (d_bound[far] * d_free[far])
+    assert np.all(cos > 1 - 1e-5)  # along their own direction
+    with pytest.raises(ValueError, match="max_speed"):
+        SocialStgcnnForecaster(fc.model, max_speed=0.0)
 
 
 def test_empty_and_single_agent_scenes() -> None:

@@ -8,6 +8,13 @@ samples draws every step's displacement independently from it and cumulates them
 observed position, as the authors sampled (their ``MultivariateNormal`` per step and agent,
 then the cumulative sum from the last observation). The draws come from ``rng`` only.
 
+One bound is added to the authors' sampling: a sample's distance from the last observed position
+at lead time t [s] is at most ``max_speed`` x t (default :data:`MAX_SPEED`, 6 m/s, faster than a
+person runs through a crowd), the displacement shortened along its own direction where it is
+longer. The Gaussians' tails otherwise reach tens of metres (on the env's padded histories too),
+beyond what the env's observation holds. On the Table-1 protocol the bound moves about 1e-4 of
+the samples and no metric's third decimal; ``max_speed=None`` samples exactly as the authors did.
+
 ``observed`` (N,) counts of the frames actually observed (1..8, more is read as 8) are checked
 and otherwise unused: the released model knows full histories only; a padded history (the
 env's backward continuation at the first observed velocity) reaches it as it is.
@@ -19,17 +26,23 @@ import numpy as np
 import torch
 
 from crowdenv.data import social_stgcnn_checkpoint_path
-from predictor.history import OBS_LEN
+from predictor.history import DT, OBS_LEN
 from predictor.social_stgcnn.graph import scene_graph
 from predictor.social_stgcnn.model import SocialStgcnn, from_checkpoint_names
+
+MAX_SPEED = 6.0  #: [m/s] default bound on a sample's mean speed from the last observed position
 
 
 class SocialStgcnnForecaster:
     """Samples from a :class:`SocialStgcnn` network (kept in eval mode, float32, CPU)."""
 
-    def __init__(self, model: SocialStgcnn, *, name: str = "social-stgcnn") -> None:
+    def __init__(self, model: SocialStgcnn, *, name: str = "social-stgcnn",
+                 max_speed: float | None = MAX_SPEED) -> None:
+        if max_speed is not None and not (np.isfinite(max_speed) and max_speed > 0):
+            raise ValueError(f"max_speed must be a speed > 0 [m/s] or None, got {max_speed!r}")
         self.model = model.float().eval()
         self.name = name
+        self.max_speed = None if max_speed is None else float(max_speed)  #: [m/s] (module docstring)
         self.obs_len: int = model.t_obs  #: observed steps [0.4 s]
         self.horizon: int = model.t_pred  #: predicted steps [0.4 s]
 
@@ -70,8 +83,14 @@ class SocialStgcnnForecaster:
         # the Cholesky factor of [[sx^2, rho sx sy], [rho sx sy, sy^2]] applied to eps
         dx = mu_x + sigma_x * eps[..., 0]
         dy = mu_y + sigma_y * (rho * eps[..., 0] + np.sqrt(1.0 - rho**2) * eps[..., 1])
-        steps = np.stack([dx, dy], axis=-1)  # (N, 12, S, 2) [m]
-        return (h[:, -1, None, None, :] + np.cumsum(steps, axis=1)).astype(np.float32)
+        moved = np.cumsum(np.stack([dx, dy], axis=-1), axis=1)  # (N, 12, S, 2) [m] from the last
+        if self.max_speed is not None:
+            reach = self.max_speed * DT * np.arange(1, self.horizon + 1)[None, :, None]  # [m]
+            dist = np.sqrt((moved**2).sum(-1))
+            far = dist > reach
+            if far.any():
+                moved[far] *= (reach.repeat(n, 0).repeat(s, 2)[far] / dist[far])[:, None]
+        return (h[:, -1, None, None, :] + moved).astype(np.float32)
 
     def _checked_histories(self, histories: object) -> np.ndarray:
         h = np.asarray(histories, dtype=np.float64)
@@ -83,11 +102,12 @@ class SocialStgcnnForecaster:
         return h
 
 
-def load_social_stgcnn(split: str) -> SocialStgcnnForecaster:
+def load_social_stgcnn(split: str, max_speed: float | None = MAX_SPEED) -> SocialStgcnnForecaster:
     """The authors' released Social-STGCNN checkpoint trained with ``split`` held out (eth,
-    hotel, univ, zara1, zara2), from the data folder, the cache or a verified download."""
+    hotel, univ, zara1, zara2), from the data folder, the cache or a verified download;
+    ``max_speed`` [m/s]: the samples' bound (module docstring; None: none)."""
     state = torch.load(social_stgcnn_checkpoint_path(split), map_location="cpu",
                        weights_only=True)
     model = SocialStgcnn(t_obs=OBS_LEN)
     model.load_state_dict(from_checkpoint_names(state))
-    return SocialStgcnnForecaster(model, name=f"social-stgcnn-{split}")
+    return SocialStgcnnForecaster(model, name=f"social-stgcnn-{split}", max_speed=max_speed)
