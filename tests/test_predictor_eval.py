@@ -56,3 +56,35 @@ def test_social_loss_agent_selection_is_no_worse() -> None:
     _, scene = social_loss(pred, tgt, select="scene")
     _, agent = social_loss(pred, tgt, select="agent")
     assert agent["l1"] <= scene["l1"] + 1e-7
+
+
+def test_each_model_gets_its_own_published_row() -> None:
+    from predictor.evaluation.paper import SOCIAL_IMPLICIT_TABLE1, SOCIAL_STGCNN_TABLE1, paper_rows
+
+    stgcnn, implicit = SOCIAL_STGCNN_TABLE1.label, SOCIAL_IMPLICIT_TABLE1.label
+    splits = ["eth", "hotel", "univ", "zara1", "zara2"]
+    rows = paper_rows(["social_stgcnn"], splits)
+    assert list(rows) == [stgcnn]
+    assert rows[stgcnn]["eth"] == (0.64, 1.11, 3.73, 0.094, 6.83)
+    assert rows[stgcnn]["mean"] == (0.44, 0.75, 2.39, 0.104, 3.32)  # the paper's own mean
+    # the import path the entry point names finds the same row
+    assert list(paper_rows(["predictor.social_stgcnn:load_social_stgcnn"], ["eth"])) == [stgcnn]
+    assert list(paper_rows(["ours", "official", "social_stgcnn"], ["eth"])) == [implicit, stgcnn]
+    assert paper_rows(["some_module:make"], splits) == {}  # an unknown plug-in: no published row
+    two = paper_rows(["official"], ["hotel", "zara1"])[implicit]
+    assert two["mean"] == pytest.approx((0.225, 0.43, 1.15, 0.244, 0.915))
+    assert list(paper_rows(["official"], ["sdd"])) == ["paper (Table 2): Social-Implicit"]
+    assert paper_rows(["social_stgcnn"], ["sdd"]) == {}
+
+
+def test_the_table_prints_the_s_stgcnn_row_beside_it(
+    real_data: None, tmp_path, capsys: pytest.CaptureFixture[str]  # noqa: ANN001
+) -> None:
+    """``--forecaster social_stgcnn`` prints the paper's S-STGCNN row, not Social-Implicit's."""
+    from predictor.evaluate import main
+
+    main(["--forecaster", "social_stgcnn", "--split", "hotel", "--bon-samples", "2",
+          "--dist-samples", "0", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert "| paper (Table 1): S-STGCNN | 0.49/0.85<br>1.67/0.297<br>1.56 | 0.98 |" in out
+    assert "Social-Implicit" not in out

@@ -68,7 +68,7 @@ def test_split_sdd_prints_official_and_paper_rows(
     main(["--split", "sdd", "--scene-stride", "400", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert "| official checkpoint | " in out
-    assert "| paper (Table 2) | 0.47/0.89<br>2.83/0.077<br>3.89 | 1.45 |" in out
+    assert "| paper (Table 2): Social-Implicit | 0.47/0.89<br>2.83/0.077<br>3.89 | 1.45 |" in out
     assert "ours" not in out.split("metrics:")[1].split("Cells:")[0]
     row = json.loads((tmp_path / "table1_sdd.json").read_text())["results"]["official"][SDD_SPLIT]
     assert row["agents"] == 738 and row["test_scenes"] == 292

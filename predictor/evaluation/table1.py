@@ -4,7 +4,9 @@
     python -m predictor.evaluate --split all            # all five and the mean
     python -m predictor.evaluate --split sdd            # the paper's Table 2 (official only)
 
-For every split and model (our shipped weights and the authors' checkpoints side by side):
+For every split and model (our shipped weights and the authors' checkpoints side by side, or any
+plug-in forecaster), with the published row of each model that has one
+(:mod:`predictor.evaluation.paper`):
 best-of-20 ADE/FDE [m], and AMD/AMV and KDE NLL from 1000 samples, using
 :mod:`predictor.metrics` (``best_of_n_ade_fde``, ``amd_amv``, ``kde_nll``). All metrics are
 pooled over every test agent (and step) of the split, like the authors' scripts. Writes
@@ -28,23 +30,13 @@ import torch
 from crowdenv.data.catalog import SDD_SPLIT
 from predictor.contract import ForecasterProtocol, check_forecast
 from predictor.evaluation.budget import DEFAULT_BUDGET, SampleBudget
+from predictor.evaluation.paper import paper_rows
 from predictor.history import OBS_LEN
 from predictor.inference import Forecaster, load_official, load_pretrained
 from predictor.model import SocialImplicit
 from predictor.plugins import is_plugin, make_plugin, unknown_forecaster_message
 from predictor.windows import SceneSet, load_scenes, prepare_batch
 
-#: The paper's Social-Implicit row of Table 1: ADE, FDE, AMD, AMV, KDE.
-PAPER = {
-    "eth": (0.66, 1.44, 3.05, 0.127, 5.08),
-    "hotel": (0.20, 0.36, 0.58, 0.410, 0.59),
-    "univ": (0.31, 0.60, 1.65, 0.148, 1.67),
-    "zara1": (0.25, 0.50, 1.72, 0.078, 1.24),
-    "zara2": (0.22, 0.43, 1.16, 0.106, 0.69),
-    "mean": (0.33, 0.67, 1.63, 0.174, 1.85),
-}
-#: The paper's Social-Implicit row of Table 2 (the Stanford Drone Dataset), same order.
-PAPER_SDD = (0.47, 0.89, 2.83, 0.077, 3.89)
 KEYS = ("ade", "fde", "amd", "amv", "kde")
 _EVAL_VERSION = 1
 
@@ -308,16 +300,7 @@ def run_table1(a: argparse.Namespace, splits: list[str]) -> dict:
             results[label]["mean"] = tuple(
                 float(np.mean([results[label][s][i] for s in splits])) for i in range(5)
             )
-    if splits == [SDD_SPLIT]:
-        results["paper (Table 2)"] = {SDD_SPLIT: PAPER_SDD}
-    else:
-        results["paper (Table 1)"] = {s: PAPER[s] for s in splits}
-    if len(splits) > 1:
-        results["paper (Table 1)"]["mean"] = (
-            PAPER["mean"] if len(splits) == 5 else tuple(
-                float(np.mean([PAPER[s][i] for s in splits])) for i in range(5)
-            )
-        )
+    results.update(paper_rows(models, splits))
     md = markdown_table(results, splits)
     used = []
     for name in models:
