@@ -3,11 +3,13 @@ its installation into a fresh venv, where the entry point finds it."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import site
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -153,34 +155,67 @@ def test_the_fit_on_the_eth_training_data(kalman) -> None:  # noqa: ANN001
 
 
 CHECK_ENTRY_POINT = """
-import importlib.metadata, numpy as np
+import importlib.metadata, sys, numpy as np
 (point,) = [p for p in importlib.metadata.entry_points(group="crowdenv.forecasters") if p.name == "kalman"]
 assert point.value == "kalman_forecaster:make_forecaster", point.value
+where = str(point.dist.locate_file(""))
+assert where.startswith(sys.prefix), where  # the fresh venv's copy, not a source folder
 forecaster = point.load()(split="eth")
 histories = np.cumsum(np.full((3, 8, 2), 0.4), axis=1)
 samples = forecaster.predict(histories, 5, np.random.default_rng(0), observed=np.array([8, 2, 1]))
 assert samples.shape == (3, 12, 5, 2) and samples.dtype == np.float32 and np.isfinite(samples).all()
-import sys, kalman_forecaster
+import kalman_forecaster
 assert kalman_forecaster.__file__.startswith(sys.prefix), kalman_forecaster.__file__
 print("kalman ok", forecaster)
 """
 
+CHECK_GYM_MAKE = """
+import gymnasium as gym, numpy as np, crowdenv
+env = gym.make("CrowdNav-ETH-v0", predictor={"type": "kalman", "q": 0.04, "r": 1e-4})
+assert env.unwrapped.cfg.predictor.options == {"q": 0.04, "r": 1e-4}, env.unwrapped.cfg.predictor
+obs, _ = env.reset(seed=0, options={"window": "eval"})
+for _ in range(5):
+    obs, *_ = env.step(np.zeros(2, dtype=np.float32))
+assert env.observation_space.contains(obs)
+assert np.isfinite(obs["predictions"]).all() and np.abs(obs["predictions"]).max() > 0
+print("gym.make ok")
+"""
 
-@pytest.mark.slow
-@pytest.mark.usefixtures("real_data")
-def test_the_package_installs_into_a_fresh_venv_with_its_entry_point(tmp_path: Path) -> None:
-    """Install a copy of the example (no build files left in the checkout) into a fresh venv that
-    sees this environment's packages (crowdenv, numpy, setuptools), then find it by entry point."""
-    source = tmp_path / "kalman_forecaster"
+
+@dataclass(frozen=True)
+class FreshVenv:
+    """A venv holding only the example package, installed from a copy of its folder; it sees
+    this environment's packages (crowdenv, numpy, pip, setuptools) through a .pth file."""
+
+    python: str
+    folder: Path
+
+    def run(self, args: list[str], timeout: float = 300) -> subprocess.CompletedProcess:
+        """``python <args>`` in the venv, in its own folder, with no PYTHONPATH: the example is
+        reachable only as the installed package."""
+        env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+        if "CROWDNAV_DATA_DIR" in env:  # the command runs in another folder
+            env["CROWDNAV_DATA_DIR"] = str(Path(env["CROWDNAV_DATA_DIR"]).resolve())
+        proc = subprocess.run([self.python, *args], cwd=self.folder, env=env, capture_output=True,
+                              text=True, timeout=timeout)
+        assert proc.returncode == 0, f"{args}\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
+        return proc
+
+
+@pytest.fixture(scope="module")
+def fresh_venv(tmp_path_factory: pytest.TempPathFactory) -> FreshVenv:
+    """Install a copy of the example (no build files left in the checkout) into a fresh venv."""
+    folder = tmp_path_factory.mktemp("kalman_venv")
+    source = folder / "kalman_forecaster"
     shutil.copytree(EXAMPLE, source, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
-    venv = tmp_path / "venv"
+    venv = folder / "venv"
     # without its own pip and setuptools (an old bundled setuptools would shadow this env's)
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)],
                    check=True, timeout=120)
     py = str(venv / "bin" / "python")
     # --system-site-packages reaches the base interpreter, not this venv: add this one's
     # site-packages (with its .pth files, so that the editable crowdenv is found); its pip then
-    # installs into the fresh venv
+    # installs into the fresh venv, offline (setuptools comes from this environment)
     purelib = subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
                              check=True, capture_output=True, text=True).stdout.strip()
     parents = [p for p in site.getsitepackages() if Path(p).is_dir()]
@@ -188,14 +223,63 @@ def test_the_package_installs_into_a_fresh_venv_with_its_entry_point(tmp_path: P
         "".join(f"import site; site.addsitedir({p!r})\n" for p in parents)
     )
     subprocess.run([py, "-m", "pip", "install", "-q", "--disable-pip-version-check", "--no-deps",
-                    "--no-build-isolation", str(source)], check=True, timeout=300, cwd=tmp_path)
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    if "CROWDNAV_DATA_DIR" in env:  # the check runs in another folder
-        env["CROWDNAV_DATA_DIR"] = str(Path(env["CROWDNAV_DATA_DIR"]).resolve())
-    run = subprocess.run([py, "-c", CHECK_ENTRY_POINT], cwd=tmp_path, env=env, capture_output=True,
-                         text=True, timeout=300)
-    assert run.returncode == 0, run.stderr[-3000:]
-    assert "kalman ok" in run.stdout
+                    "--no-build-isolation", "--no-index", str(source)], check=True, timeout=300,
+                   cwd=folder)
+    return FreshVenv(py, folder)
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
+def test_the_package_installs_into_a_fresh_venv_with_its_entry_point(fresh_venv: FreshVenv) -> None:
+    assert "kalman ok" in fresh_venv.run(["-c", CHECK_ENTRY_POINT]).stdout
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
+def test_the_entry_point_in_gym_make_with_extra_keys(fresh_venv: FreshVenv) -> None:
+    """``gym.make(id, predictor={"type": "kalman", ...})``, its extra keys reaching the factory."""
+    assert "gym.make ok" in fresh_venv.run(["-c", CHECK_GYM_MAKE]).stdout
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
+def test_the_entry_point_in_predictor_evaluate(fresh_venv: FreshVenv) -> None:
+    """``python -m predictor.evaluate --forecaster kalman --split eth`` (a small sample budget),
+    both protocols."""
+    out = fresh_venv.folder / "predictor_eval"
+    for protocol in ("table1", "online"):
+        fresh_venv.run(["-m", "predictor.evaluate", "--forecaster", "kalman", "--split", "eth",
+                        "--protocol", protocol, "--bon-samples", "5", "--dist-samples", "20",
+                        "--max-dist-scenes", "3", "--out", str(out)])
+    table1 = json.loads((out / "table1_eth.json").read_text())["results"]["kalman"]["eth"]
+    assert table1["agents"] == 181 and 0 < table1["ade"] < 5 and np.isfinite(table1["kde"])
+    online = json.loads(next(out.glob("online*eth.json")).read_text())["results"]["eth"]["kalman"]
+    assert 0 < online["all"]["ade"] < 5
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
+def test_the_entry_point_in_the_mpc_evaluation(fresh_venv: FreshVenv) -> None:
+    """``python agents/evaluate.py --policies mpc:kalman --scenes eth --episodes 2``."""
+    out = fresh_venv.folder / "mpc_eval"
+    fresh_venv.run([str(ROOT / "agents" / "evaluate.py"), "--policies", "mpc:kalman",
+                    "--scenes", "eth", "--episodes", "2", "--out", str(out)])
+    (row,) = json.loads((out / "results.json").read_text())["rows"]
+    assert row["spec"] == "mpc:kalman" and row["episodes"] == 2
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("real_data")
+def test_the_entry_point_in_train_ppo(fresh_venv: FreshVenv) -> None:
+    """``python agents/train_ppo.py --predictor kalman``, a few hundred steps."""
+    import yaml
+
+    out = fresh_venv.folder / "ppo"
+    fresh_venv.run([str(ROOT / "agents" / "train_ppo.py"), "--recipe", "behaviour_cloning",
+                    "--predictor", "kalman", "--timesteps", "256", "--n-envs", "1", "--eval-freq",
+                    "256", "--eval-episodes", "1", "--pretrain", "none", "--out", str(out),
+                    "--no-progress"])
+    assert yaml.safe_load((out / "config.yml").read_text())["pipeline"]["predictor"]["type"] == "kalman"
 
 
 @pytest.mark.usefixtures("real_data")
