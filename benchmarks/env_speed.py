@@ -5,10 +5,17 @@
 Prints steps/s, the share of time spent inside pymunk's ``Space.step``, and each figure's
 ratio to its target (3,000 steps/s without predictions, 1,500 with constant-velocity S=20,
 1,000 with Social-Implicit S=20 and online metrics, with replayed or reactive pedestrians).
-A ``<config>+reactive`` measured with ``<config>`` also prints its ratio to it: the two envs run
-in alternating blocks of 100 steps on the same scene, so a changing machine load hits both::
+A config measured with its base config (``<config>+reactive`` with ``<config>``; ``kalman``, the
+example plug-in forecaster, with ``constant_velocity``) also prints its ratio to it: the two envs
+run in alternating blocks of 100 steps on the same scene, so a changing machine load hits both::
 
     python benchmarks/env_speed.py --configs social_implicit+metrics social_implicit+metrics+reactive
+    PYTHONPATH=examples/kalman_forecaster/src python benchmarks/env_speed.py \
+        --configs constant_velocity kalman
+
+``kalman`` is the entry point of that name when the example is installed
+(``pip install examples/kalman_forecaster``), else its import path
+``kalman_forecaster:make_forecaster`` (importable through ``PYTHONPATH`` as above).
 """
 
 from __future__ import annotations
@@ -22,7 +29,10 @@ import numpy as np
 import pymunk
 
 import crowdenv
+from predictor.plugins import installed_plugins
 
+#: the example plug-in: by entry point when installed, else by import path
+KALMAN = "kalman" if "kalman" in installed_plugins() else "kalman_forecaster:make_forecaster"
 CONFIGS = {
     "none": ({"predictor": {"type": "none"}}, 3000.0),
     "constant_velocity": ({"predictor": {"type": "constant_velocity", "online_metrics": False}}, 1500.0),
@@ -35,8 +45,12 @@ CONFIGS = {
          "pedestrians": {"model": "reactive"}},
         1000.0,
     ),
+    "kalman": ({"predictor": {"type": KALMAN, "online_metrics": False}}, None),
 }
 REACTIVE = "+reactive"
+#: config -> the config it is measured against when both are asked for (interleaved)
+BASES = {"kalman": "constant_velocity",
+         **{c: c[: -len(REACTIVE)] for c in CONFIGS if c.endswith(REACTIVE)}}
 
 
 def measure(env_id: str, overrides: dict, steps: int) -> tuple[float, float]:
@@ -100,24 +114,24 @@ def main() -> None:
     args = ap.parse_args()
     ids = {scene: env_id for env_id, scene in crowdenv.ENV_IDS.items()}
     print(f"{'scene':<7} {'config':<34} {'steps/s':>8} {'pymunk share':>13} {'vs target':>10} "
-          f"{'vs replay':>10}")
-    # a reactive config right after its replay config on each scene (back to back)
-    order = [c for c in args.configs if not c.endswith(REACTIVE) or c[: -len(REACTIVE)] not in args.configs]
+          f"{'vs base':>10}")
+    # a config right after its base config on each scene (interleaved with it)
+    order = [c for c in args.configs if BASES.get(c) not in args.configs]
     for scene in args.scenes:
         for config in order:
-            pair = [config] + [c for c in args.configs if c == config + REACTIVE]
+            pair = [config] + [c for c in args.configs if BASES.get(c) == config]
             if len(pair) == 1:
                 overrides, target = CONFIGS[config]
                 rate, share = measure(ids[scene], overrides, args.steps)
                 ratio = f"{rate / target:.2f}x" if target else "-"
                 print(f"{scene:<7} {config:<34} {rate:8.0f} {share:12.1%} {ratio:>10} {'-':>10}", flush=True)
                 continue
-            # replay and reactive interleaved in blocks of 100 steps (pymunk share not measured)
+            # a base and its variants interleaved in blocks of 100 steps (pymunk share not measured)
             rates = measure_interleaved(ids[scene], [CONFIGS[name][0] for name in pair], args.steps)
             for name, rate in zip(pair, rates, strict=True):
                 target = CONFIGS[name][1]
                 ratio = f"{rate / target:.2f}x" if target else "-"
-                versus = f"{rate / rates[0]:.2f}x" if name.endswith(REACTIVE) else "-"
+                versus = f"{rate / rates[0]:.2f}x" if name != config else "-"
                 print(f"{scene:<7} {name:<34} {rate:8.0f} {'-':>12} {ratio:>10} {versus:>10}", flush=True)
 
 
