@@ -20,13 +20,16 @@ The reference (written here from reading the authors' public repository, not cop
 For N = 2, 6, 20 agents it prints the median time [ms] of the forward alone (the same V, A) and
 of the whole prediction from absolute positions (graph, forward, S samples), ours and the
 reference's, their ratio (reference / ours: above 1, ours is faster), and the largest difference
-of the two forwards (the weights agree).
+of the two forwards (the weights agree). ``--accuracy eth hotel`` also prints, per split, the
+best-of-S ADE/FDE [m] (per pedestrian, as the authors' test script) of both samplers on every test
+window of the split, for ``--seeds`` seeds: the reference's sampling gives our figures.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from functools import partial
 
 import _single_core  # noqa: F401  (must come first)
 import numpy as np
@@ -36,6 +39,7 @@ from torch import nn
 
 from crowdenv.data import social_stgcnn_checkpoint_path
 from predictor.social_stgcnn import SocialStgcnnForecaster, load_social_stgcnn, scene_graph
+from predictor.windows import SceneSet, load_scenes
 
 
 class ReferenceGraphConv(nn.Module):
@@ -156,13 +160,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--samples", type=int, default=20)
     p.add_argument("--repeats", type=int, default=200)
     p.add_argument("--agents", type=int, nargs="+", default=[2, 6, 20])
+    p.add_argument("--accuracy", nargs="*", default=[], metavar="SPLIT")
+    p.add_argument("--seeds", type=int, default=3)
     a = p.parse_args(argv)
     torch.set_num_threads(1)
-    ours = load_social_stgcnn(a.split)
-    state = torch.load(social_stgcnn_checkpoint_path(a.split), map_location="cpu", weights_only=True)
-    reference = ReferenceSocialStgcnn()
-    reference.load_state_dict(state)  # strict: the authors' module names
-    reference.eval()
+    ours, reference = _models(a.split)
     rng = np.random.default_rng(0)
     print(f"Social-STGCNN ({a.split} weights), S = {a.samples}, one core; median ms over {a.repeats}")
     print(f"{'N':>3} {'forward ours':>13} {'reference':>10} {'ratio':>6} {'max |diff|':>11} "
@@ -172,6 +174,43 @@ def main(argv: list[str] | None = None) -> None:
         f_ours, f_ref, diff, p_ours, p_ref = compare(ours, reference, positions, a.samples, a.repeats)
         print(f"{n:>3} {f_ours:13.3f} {f_ref:10.3f} {f_ref / f_ours:5.2f}x {diff:11.1e} "
               f"{p_ours:13.3f} {p_ref:10.3f} {p_ref / p_ours:5.1f}x", flush=True)
+    for split in a.accuracy:
+        ours, reference = _models(split)
+        scenes = load_scenes(split, "test")
+        for seed in range(a.seeds):
+            torch.manual_seed(seed)
+            gen = np.random.default_rng(seed)
+            rows = [best_of_n(scenes, partial(_our_samples, ours, a.samples, gen)),
+                    best_of_n(scenes, partial(reference_predict, reference, samples=a.samples))]
+            print(f"{split} seed {seed}: best-of-{a.samples} ADE/FDE ours {rows[0][0]:.3f}/{rows[0][1]:.3f}, "
+                  f"reference sampling {rows[1][0]:.3f}/{rows[1][1]:.3f} ({len(scenes)} windows)", flush=True)
+
+
+def _our_samples(forecaster: SocialStgcnnForecaster, samples: int, rng: np.random.Generator,
+                 histories: np.ndarray) -> np.ndarray:
+    """(S, 12, N, 2) [m] from our ``predict`` (the reference's layout)."""
+    return forecaster.predict(histories, samples, rng).transpose(2, 1, 0, 3)
+
+
+def _models(split: str) -> tuple[SocialStgcnnForecaster, ReferenceSocialStgcnn]:
+    """Our forecaster and the reference network, both with the released weights of ``split``."""
+    state = torch.load(social_stgcnn_checkpoint_path(split), map_location="cpu", weights_only=True)
+    reference = ReferenceSocialStgcnn()
+    reference.load_state_dict(state)  # strict: the authors' module names
+    return load_social_stgcnn(split), reference.eval()
+
+
+def best_of_n(scenes: SceneSet, sample) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """Per-pedestrian best-of-S ADE and FDE [m] over every window of ``scenes``; ``sample`` maps
+    histories (N, 8, 2) to samples (S, 12, N, 2) [m]."""
+    ade: list[np.ndarray] = []
+    fde: list[np.ndarray] = []
+    for q in range(len(scenes)):
+        pos = scenes.scene(q)
+        err = np.linalg.norm(sample(pos[:, :8]) - pos[None, :, 8:].transpose(0, 2, 1, 3), axis=-1)
+        ade.append(err.mean(axis=1).min(axis=0))
+        fde.append(err[:, -1].min(axis=0))
+    return float(np.concatenate(ade).mean()), float(np.concatenate(fde).mean())
 
 
 def compare(ours: SocialStgcnnForecaster, reference: ReferenceSocialStgcnn, positions: np.ndarray,

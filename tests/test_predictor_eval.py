@@ -88,3 +88,43 @@ def test_the_table_prints_the_s_stgcnn_row_beside_it(
     out = capsys.readouterr().out
     assert "| paper (Table 1): S-STGCNN | 0.49/0.85<br>1.67/0.297<br>1.56 | 0.98 |" in out
     assert "Social-Implicit" not in out
+
+
+def _run(seed: int, ade: float) -> dict:
+    row = {"ade": ade, "fde": 2 * ade, "amd": 1.0, "amv": 0.1, "kde": 2.0, "agents": 7}
+    return {"seed": seed, "bon_samples": 20, "dist_samples": 1000, "metrics": "predictor.metrics",
+            "results": {"social_stgcnn": {"eth": row, "hotel": {**row, "ade": ade + 1}}}}
+
+
+def test_the_seed_spread_pools_runs_into_mean_and_sd() -> None:
+    from predictor.evaluation.seed_spread import markdown, pool
+
+    pooled = pool([_run(0, 0.5), _run(1, 0.7), _run(2, 0.9)], "social_stgcnn")
+    assert pooled["seeds"] == [0, 1, 2] and pooled["splits"] == ["eth", "hotel"]
+    assert pooled["cells"]["eth"]["ade"]["mean"] == pytest.approx(0.7)
+    assert pooled["cells"]["eth"]["ade"]["sd"] == pytest.approx(0.2)  # the sample sd (ddof 1)
+    assert pooled["cells"]["mean"]["ade"]["values"] == pytest.approx([1.0, 1.2, 1.4])
+    assert pooled["cells"]["eth"]["amd"]["sd"] == 0.0
+    assert list(pooled["paper"]) == ["paper (Table 1): S-STGCNN"]
+    table = markdown(pooled)
+    assert "| ETH | 0.700 ± 0.200 / 1.400 ± 0.400 | 0.64/1.11 | 1.000 ± 0.000 / 0.100 ± 0.000 |" in table
+    assert "| mean | 1.200 ± 0.200 " in table  # the paper's mean of these two splits beside it
+    with pytest.raises(ValueError, match="seeds repeat"):
+        pool([_run(0, 0.5), _run(0, 0.7)], "social_stgcnn")
+    with pytest.raises(ValueError, match="2 or more"):
+        pool([_run(0, 0.5)], "social_stgcnn")
+    with pytest.raises(ValueError, match="'kalman' is not in a run"):
+        pool([_run(0, 0.5), _run(1, 0.7)], "kalman")
+
+
+def test_the_committed_social_stgcnn_table_is_the_committed_runs() -> None:
+    """docs/forecaster.md's Social-STGCNN table is what docs/results/table1_social_stgcnn.json
+    gives (regenerate: the command in predictor/evaluation/seed_spread.py)."""
+    from pathlib import Path
+
+    from predictor.evaluation.seed_spread import main
+
+    root = Path(__file__).resolve().parents[1]
+    assert main([str(root / "docs" / "results" / "table1_social_stgcnn.json"), "--from-pooled",
+                 "--model", "social_stgcnn", "--doc", str(root / "docs" / "forecaster.md"),
+                 "--check"]) == 0
