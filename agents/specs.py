@@ -14,7 +14,8 @@ Specs:
   (Social-Implicit, except that people observed for so many frames get their recorded future;
   option: a weight w in [0, 1], their samples' errors scaled by 1 - w instead), or a plug-in
   forecaster (:mod:`predictor.plugins`): an installed entry point's name or an import path,
-  ``mpc:package.module:factory``, built with its factory's defaults;
+  ``mpc:package.module:factory``, built with its factory's defaults or with the options in
+  brackets after the name, ``mpc:kalman[q=0.04,r=1e-4]@contingency``;
 * a PPO policy folder (``model.zip`` + ``config.yml`` holding the observation pipeline it was
   trained with; a training run folder works too: its ``best_model.zip`` is used, with a note on
   stderr), optionally followed by ``@<oracle>[:<weight>]`` for a Social-Implicit policy: that
@@ -40,7 +41,12 @@ from agents.ppo.pipeline import env_overrides, wrap_pipeline
 from agents.settings import parse_settings
 from crowdenv.envs.config import PredictorType
 from crowdenv.ids import SCENE_ENV_IDS
-from predictor.plugins import installed_plugins, is_import_path, unknown_forecaster_message
+from predictor.plugins import (
+    installed_plugins,
+    is_import_path,
+    parse_forecaster_name,
+    unknown_forecaster_message,
+)
 
 BASELINES = ("goal", "orca", "stand_still")  #: env without forecasts
 PLANNERS = ("privileged",)  #: env without forecasts; reads the replay
@@ -158,7 +164,10 @@ def mpc_predictor(spec: str, scene: str | None = None) -> dict[str, Any]:
     parts = spec.partition("@")[0].split(":")
     if parts[0] == "mpc" and len(parts) == 2 and parts[1] == "none":
         raise ValueError(f"policy {spec!r}: the MPC on the observed velocities is mpc:constant_velocity:0")
-    plugin = _plugin_name(parts)
+    try:
+        plugin = _plugin_name(parts)
+    except ValueError as err:
+        raise ValueError(f"policy {spec!r}: {err}") from None
     if plugin is not None:
         return {"type": plugin}
     if parts[0] != "mpc" or len(parts) not in (2, 3) or parts[1] not in MPC_FORECASTERS:
@@ -193,13 +202,15 @@ def mpc_predictor(spec: str, scene: str | None = None) -> dict[str, Any]:
 
 def _plugin_name(parts: list[str]) -> str | None:
     """The plug-in forecaster an ``mpc:`` spec's ``:``-separated parts name (an entry point, or
-    the import path ``module:factory`` spread over two parts), or None."""
+    the import path ``module:factory`` spread over two parts, either with its factory's options
+    in brackets: :func:`predictor.plugins.parse_forecaster_name`), or None."""
     if parts[0] != "mpc" or len(parts) not in (2, 3) or parts[1] in MPC_FORECASTERS:
         return None
     name = ":".join(parts[1:])
-    if len(parts) == 3 and is_import_path(name):
+    base, _ = parse_forecaster_name(name)
+    if len(parts) == 3 and is_import_path(base):
         return name
-    if len(parts) == 2 and name in installed_plugins():
+    if len(parts) == 2 and base in installed_plugins():
         return name
     return None
 

@@ -212,7 +212,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument(
         "--predictor", type=predictor_name, default="auto",
         help=f"forecaster whose mean/covariance the policy sees: one of {', '.join(PREDICTORS)}, auto, "
-        "or a plug-in forecaster (an installed entry point's name or package.module:factory) "
+        "or a plug-in forecaster (an installed entry point's name or package.module:factory, "
+        "with its factory's options in brackets if any: kalman[q=0.04,r=1e-4]) "
         "('official': the authors' Social-Implicit checkpoint from the data folder, never copied into "
         "the run; 'none': the no-forecast ablation; 'auto': social_implicit if its weights for the "
         "scene exist, else constant_velocity)",

@@ -15,6 +15,17 @@ Either plug-in form names a *factory*, loaded lazily (nothing is imported until 
 built), called as ``factory(split=<scene or split name>, **options)`` and returning an object
 with the :class:`~predictor.contract.ForecasterProtocol` ``predict``. A name is a plain string,
 so it travels to worker processes where the object would not.
+
+A plug-in name may carry its factory's options in brackets, the one grammar for them wherever a
+name goes (``mpc:<name>``, ``--predictor``, ``--forecaster``, a sweep's predictors)::
+
+    kalman[q=0.04,r=0.0001]
+    my_pkg.forecast:make[width=0.2,layers=[3,4]]
+
+``key=value`` items separated by commas (a comma inside a value's own brackets belongs to the
+value); keys are identifiers; values are read as YAML (numbers, booleans, lists, strings), a
+value that Python reads as a float (``1e-4``) being a number. Options given as keys of the env's
+``predictor`` section override the name's.
 """
 
 from __future__ import annotations
@@ -24,10 +35,66 @@ import importlib.metadata
 from collections.abc import Callable, Collection
 from typing import Any
 
+import yaml
+
 from predictor.contract import ForecasterProtocol
 
 #: the entry-point group installed packages register forecaster factories in
 ENTRY_POINT_GROUP = "crowdenv.forecasters"
+
+
+def split_outside_brackets(text: str, sep: str = ",") -> list[str]:
+    """``text`` split at every ``sep`` outside square brackets (``"a,b[1,2],c"`` -> ``["a",
+    "b[1,2]", "c"]``); ``ValueError`` for unbalanced brackets."""
+    items, depth, start = [], 0, 0
+    for i, ch in enumerate(text):
+        depth += (ch == "[") - (ch == "]")
+        if depth < 0:
+            break
+        if ch == sep and depth == 0:
+            items.append(text[start:i])
+            start = i + 1
+    if depth != 0:
+        raise ValueError(f"unbalanced brackets in {text!r}")
+    return [*items, text[start:]]
+
+
+def _option_value(text: str) -> Any:
+    value = yaml.safe_load(text)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+def parse_forecaster_name(name: str) -> tuple[str, dict[str, Any]]:
+    """``"kalman[q=0.04,r=1e-4]"`` -> ``("kalman", {"q": 0.04, "r": 0.0001})``; a name without
+    brackets -> ``(name, {})``. ``ValueError`` naming the name for a malformed one (see the
+    module docstring for the grammar)."""
+    if not isinstance(name, str) or "[" not in name:
+        return name, {}
+    base, _, rest = name.partition("[")
+    if not base or not rest.endswith("]"):
+        raise ValueError(f"forecaster {name!r}: expected <name>[key=value,...] with the options last")
+    options: dict[str, Any] = {}
+    try:
+        items = split_outside_brackets(rest[:-1]) if rest[:-1].strip() else []
+    except ValueError as err:
+        raise ValueError(f"forecaster {name!r}: {err}") from None
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key.isidentifier():
+            raise ValueError(f"forecaster {name!r}: option {item!r} is not key=value")
+        if key in options:
+            raise ValueError(f"forecaster {name!r}: option {key!r} is given twice")
+        try:
+            options[key] = _option_value(value)
+        except yaml.YAMLError as err:
+            raise ValueError(f"forecaster {name!r}: option {item!r} is no YAML value ({err})") from None
+    return base, options
 
 
 def installed_plugins() -> dict[str, importlib.metadata.EntryPoint]:
@@ -43,8 +110,13 @@ def is_import_path(name: str) -> bool:
 
 
 def is_plugin(name: str) -> bool:
-    """Whether ``name`` is an import path or an installed entry point (neither is loaded)."""
-    return is_import_path(name) or name in installed_plugins()
+    """Whether ``name`` (options in brackets aside) is an import path or an installed entry point
+    (neither is loaded); False for a malformed name."""
+    try:
+        base, _ = parse_forecaster_name(name)
+    except ValueError:
+        return False
+    return is_import_path(base) or base in installed_plugins()
 
 
 def unknown_forecaster_message(name: str, builtins: Collection[str] = ()) -> str:
@@ -56,13 +128,24 @@ def unknown_forecaster_message(name: str, builtins: Collection[str] = ()) -> str
 
 def check_forecaster_name(name: str, builtins: Collection[str] = ()) -> None:
     """``ValueError`` listing the built-ins and installed plug-ins if ``name`` is none of the
-    three kinds of forecaster name."""
-    if not isinstance(name, str) or not (name in builtins or is_plugin(name)):
+    three kinds of forecaster name (or naming what is wrong in its options)."""
+    if isinstance(name, str) and name in builtins:
+        return
+    if not isinstance(name, str):
         raise ValueError(unknown_forecaster_message(str(name), builtins))
+    base, options = parse_forecaster_name(name)
+    if base in builtins:
+        raise ValueError(f"forecaster {name!r}: options in brackets are for plug-in forecasters; "
+                         f"the built-in {base!r} takes its settings as keys of the predictor section")
+    if not is_plugin(base):
+        raise ValueError(unknown_forecaster_message(name, builtins))
 
 
 def plugin_factory(name: str) -> Callable[..., Any]:
-    """The factory plug-in ``name`` denotes (its entry point, or its import path), loaded now."""
+    """The factory plug-in ``name`` denotes (its entry point, or its import path; options in
+    brackets aside), loaded now."""
+    full = name
+    name, _ = parse_forecaster_name(name)
     if is_import_path(name):
         module_name, _, attr = name.partition(":")
         try:
@@ -76,7 +159,7 @@ def plugin_factory(name: str) -> Callable[..., Any]:
     else:
         points = installed_plugins()
         if name not in points:
-            raise ValueError(unknown_forecaster_message(name))
+            raise ValueError(unknown_forecaster_message(full))
         try:
             obj = points[name].load()
         except Exception as exc:
@@ -88,9 +171,10 @@ def plugin_factory(name: str) -> Callable[..., Any]:
 
 
 def make_plugin(name: str, split: str, **options: Any) -> ForecasterProtocol:
-    """Build plug-in forecaster ``name`` for ``split``: ``factory(split=split, **options)``,
-    checked to have a ``predict`` method."""
-    forecaster = plugin_factory(name)(split=split, **options)
+    """Build plug-in forecaster ``name`` for ``split``: ``factory(split=split, **options)``, the
+    name's own options (in brackets) under ``options``, checked to have a ``predict`` method."""
+    _, own = parse_forecaster_name(name)
+    forecaster = plugin_factory(name)(split=split, **{**own, **options})
     if not callable(getattr(forecaster, "predict", None)):
         raise ValueError(f"forecaster {name!r}: its factory returned {type(forecaster).__name__}, "
                          "which has no predict(histories, num_samples, rng, observed) method")

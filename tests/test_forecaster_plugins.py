@@ -306,3 +306,56 @@ def test_ray_workers_get_the_name_not_the_object(outside: Path, tmp_path: Path,
         ray.shutdown()
     keys = ("success", "collision", "timeout", "episodes")
     assert [[r[k] for k in keys] for r in sharded] == [[r[k] for k in keys] for r in serial]
+
+
+def test_the_option_grammar() -> None:
+    from predictor.plugins import parse_forecaster_name, split_outside_brackets
+
+    assert parse_forecaster_name("kalman") == ("kalman", {})
+    assert parse_forecaster_name("kalman[q=0.04,r=1e-4]") == ("kalman", {"q": 0.04, "r": 1e-4})
+    assert parse_forecaster_name("a.b:make[layers=[3, 4],name=wide,on=true]") == (
+        "a.b:make", {"layers": [3, 4], "name": "wide", "on": True})
+    assert split_outside_brackets("ours,k[a=1,b=[2,3]],x") == ["ours", "k[a=1,b=[2,3]]", "x"]
+    for bad, match in [("k[q]", "not key=value"), ("k[q=1", "options last"), ("k[q=1]x", "options last"),
+                       ("k[q=1,q=2]", "given twice"), ("k[2q=1]", "not key=value"),
+                       ("k[a=[1]", "unbalanced brackets")]:
+        with pytest.raises(ValueError, match=match):
+            parse_forecaster_name(bad)
+
+
+def test_options_in_the_name_reach_the_factory_in_gym_make(outside: Path) -> None:
+    env = gym.make(ENV_ID, predictor={"type": f"{PATH}[width=0.2,layers=[3,4]]", "width": 0.5})
+    assert _calls() == [("eth", {"width": 0.5, "layers": [3, 4], "fault": None})]  # keys win
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    with pytest.raises(ValueError, match="predictor.type: .*options in brackets are for plug-in"):
+        gym.make(ENV_ID, predictor={"type": "constant_velocity[noise_std=0.1]"})
+    with pytest.raises(ValueError, match="given twice"):
+        gym.make(ENV_ID, predictor={"type": f"{PATH}[width=1,width=2]"})
+
+
+def test_options_in_the_name_everywhere_a_name_goes(installed: str, tmp_path: Path) -> None:
+    """``mpc:<name>[...]``, ``train_ppo.py --predictor``, ``predictor.evaluate --forecaster`` and
+    the sweep's ``--predictors`` take the same grammar."""
+    from agents.specs import mpc_predictor, policy_label
+    from agents.tools.sweep import parse_args as sweep_args
+    from agents.tools.sweep import resolve_grid
+    from agents.train_ppo import parse_args, resolve_run
+    from predictor.evaluation.cli import main
+
+    named = f"{installed}[width=0.2]"
+    assert mpc_predictor(f"mpc:{named}@contingency") == {"type": named}
+    assert mpc_predictor(f"mpc:{PATH}[width=0.2]") == {"type": f"{PATH}[width=0.2]"}
+    assert policy_label(f"mpc:{named}") == f"MPC ({named})"
+    with pytest.raises(ValueError, match=r"policy 'mpc:outside\[width': .*options last"):
+        mpc_predictor("mpc:outside[width")
+    run = resolve_run(parse_args(["--recipe", "behaviour_cloning", "--predictor", named]))
+    assert run.pipeline["predictor"]["type"] == named
+    grid = resolve_grid(*sweep_args(["--predictors", "none", named, "--out", str(tmp_path / "sweep")]))
+    assert grid["predictors"] == ["none", named]
+    with pytest.raises(SystemExit, match="unknown forecaster 'kalmann'"):
+        resolve_grid(*sweep_args(["--predictors", "kalmann"]))
+    main(["--forecaster", f"{PATH}[width=0.2,layers=[3,4]]", "--forecaster", installed, "--split",
+          "hotel", "--bon-samples", "2", "--dist-samples", "0", "--out", str(tmp_path / "out")])
+    assert _calls() == [("hotel", {"width": 0.2, "layers": [3, 4], "fault": None}),
+                        ("hotel", {"fault": None})]

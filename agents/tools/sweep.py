@@ -40,6 +40,7 @@ from agents.ppo.pipeline import PREDICTORS
 from agents.specs import BASELINES, is_builtin, mpc_predictor
 from agents.tools.sweep_grid import baseline_specs, n_envs, trial_specs
 from agents.tools.trial import RESULT, SPEC, write_json_atomic
+from predictor.plugins import is_plugin, unknown_forecaster_message
 
 DEFAULT_PREDICTORS = ("social_implicit", "none")
 GRID_KEYS = ("scenes", "predictors", "seeds", "scene_seeds", "timesteps", "table_episodes", "table_seed",
@@ -55,7 +56,10 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, list[
                                  epilog="Other options are passed on to agents/train_ppo.py.")
     ap.add_argument("--config", type=Path, default=None, help="YAML grid (flags override it)")
     ap.add_argument("--scenes", nargs="+", choices=sorted(SCENE_IDS), default=None)
-    ap.add_argument("--predictors", nargs="+", choices=PREDICTORS, default=None)
+    ap.add_argument("--predictors", nargs="+", default=None, metavar="PREDICTOR",
+                    help=f"the trials' train_ppo.py --predictor values: {', '.join(PREDICTORS)} or a "
+                    "plug-in forecaster (an entry point's name or package.module:factory, options in "
+                    "brackets: kalman[q=0.04])")
     ap.add_argument("--seeds", nargs="+", type=int, default=None)
     ap.add_argument("--timesteps", type=int, default=None, help="env steps per trial (default ppo.yml)")
     ap.add_argument("--table-episodes", type=int, default=None, help="evaluation episodes (default 200)")
@@ -97,8 +101,8 @@ def resolve_grid(args: argparse.Namespace, passthrough: list[str]) -> dict[str, 
         if scene not in SCENE_IDS:
             raise SystemExit(f"scenes: unknown scene {scene!r}; expected one of {sorted(SCENE_IDS)}")
     for pred in grid["predictors"]:
-        if pred not in PREDICTORS:
-            raise SystemExit(f"predictors: unknown predictor {pred!r}; expected one of {PREDICTORS}")
+        if pred not in PREDICTORS and not is_plugin(pred):
+            raise SystemExit(f"predictors: {unknown_forecaster_message(str(pred), PREDICTORS)}")
     for policy in grid["baselines"]:
         if not is_builtin(policy):
             raise SystemExit(f"baselines: unknown baseline {policy!r}; expected agents/evaluate.py "

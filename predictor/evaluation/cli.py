@@ -50,7 +50,8 @@ def main(argv: list[str] | None = None) -> None:
                         "(online default ours,official,cv); plug-in forecaster names too")
     p.add_argument("--forecaster", action="append", default=None, metavar="NAME",
                    help="a forecaster to evaluate (repeatable): an installed plug-in's entry-point "
-                        "name, an import path package.module:factory, or a --models name; "
+                        "name, an import path package.module:factory (either with its factory's "
+                        "options in brackets, kalman[q=0.04,r=1e-4]), or a --models name; "
                         "evaluated after --models, or alone when --models is not given")
     p.add_argument("--bon-draws", type=int, default=1,
                    help="online only: average each point's best-of-N ADE/FDE over this many "

@@ -14,7 +14,7 @@ from predictor.constant_velocity import ConstantVelocityPredictor
 from predictor.contract import check_forecast
 from predictor.evaluation.budget import SampleBudget
 from predictor.evaluation.online import BINS, compare_bins, evaluate_online, load_points
-from predictor.plugins import is_plugin, make_plugin, unknown_forecaster_message
+from predictor.plugins import is_plugin, make_plugin, split_outside_brackets, unknown_forecaster_message
 
 MODEL_LABELS = {"ours": "ours", "official": "official", "cv": "CV"}
 
@@ -151,7 +151,7 @@ def plot_bins(all_res: dict[str, dict], path: Path) -> None:
 
 def run_online(a: argparse.Namespace, splits: list[str]) -> dict:
     """Evaluate every model on every split's online points; write ``<out>/online_<part>_<tag>``."""
-    models = [m.strip() for m in (a.models or "ours,official,cv").split(",") if m.strip()]
+    models = [m.strip() for m in split_outside_brackets(a.models or "ours,official,cv") if m.strip()]
     t_all = time.perf_counter()
     all_res: dict[str, dict] = {}
     timing: dict[str, dict[str, float]] = {}

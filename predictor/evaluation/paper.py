@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from predictor.plugins import installed_plugins
+from predictor.plugins import installed_plugins, parse_forecaster_name
 
 Row = tuple[float, float, float, float, float]
 
@@ -56,7 +56,12 @@ PAPER_ROWS: dict[str, tuple[PaperRow, ...]] = {
 
 
 def _key(model: str) -> str:
-    """``model`` itself, or for an installed entry point the import path it names."""
+    """``model`` itself (options in brackets aside), or for an installed entry point the import
+    path it names."""
+    try:
+        model, _ = parse_forecaster_name(model)
+    except ValueError:
+        return model
     if model in PAPER_ROWS:
         return model
     point = installed_plugins().get(model)

@@ -34,7 +34,7 @@ from predictor.evaluation.paper import paper_rows
 from predictor.history import OBS_LEN
 from predictor.inference import Forecaster, load_official, load_pretrained
 from predictor.model import SocialImplicit
-from predictor.plugins import is_plugin, make_plugin, unknown_forecaster_message
+from predictor.plugins import is_plugin, make_plugin, split_outside_brackets, unknown_forecaster_message
 from predictor.windows import SceneSet, load_scenes, prepare_batch
 
 KEYS = ("ade", "fde", "amd", "amv", "kde")
@@ -244,7 +244,7 @@ def run_table1(a: argparse.Namespace, splits: list[str]) -> dict:
     """The Table-1 evaluation of the ``--protocol table1`` arguments ``a`` on ``splits``: prints
     and writes the table (``<out>/table1_<splits>.{md,json}``); returns the results."""
     default_models = "official" if SDD_SPLIT in splits else "ours,official"
-    models = [m.strip() for m in (a.models or default_models).split(",") if m.strip()]
+    models = [m.strip() for m in split_outside_brackets(a.models or default_models) if m.strip()]
     if SDD_SPLIT in splits and "ours" in models:
         raise SystemExit("table1: --split sdd evaluates the authors' checkpoint only (--models "
                          "official): there are no weights of ours for SDD")
