@@ -13,6 +13,8 @@ run in alternating blocks of 100 steps on the same scene, so a changing machine 
     PYTHONPATH=examples/kalman_forecaster/src python benchmarks/env_speed.py \
         --configs constant_velocity kalman
 
+Such a pair also prints the share of the time spent in the forecaster's own ``predict`` and the
+env's time per step outside it [us], which a plug-in should leave as constant velocity has it.
 ``kalman`` is the entry point of that name when the example is installed
 (``pip install examples/kalman_forecaster``), else its import path
 ``kalman_forecaster:make_forecaster`` (importable through ``PYTHONPATH`` as above).
@@ -83,9 +85,34 @@ def measure(env_id: str, overrides: dict, steps: int) -> tuple[float, float]:
     return steps / total, physics / total
 
 
-def measure_interleaved(env_id: str, configs: list[dict], steps: int, block: int = 100) -> list[float]:
-    """Steps/s of several configs on one scene, run in alternating blocks of ``block`` steps (so
-    a changing machine load hits every config alike; their ratio is the robust figure)."""
+def _timed_predict(env: gym.Env) -> list[float]:
+    """A one-item list accumulating the seconds spent in the env's forecaster's own ``predict``
+    (the innermost object, inside the env's checking and memo wrappers); empty without one."""
+    spent: list[float] = []
+    forecaster = env.unwrapped.forecaster
+    while forecaster is not None and hasattr(forecaster, "inner"):
+        forecaster = forecaster.inner
+    if forecaster is None or not hasattr(forecaster, "predict"):
+        return spent
+    spent.append(0.0)
+    original = forecaster.predict
+
+    def predict(*args, **kwargs):  # type: ignore[no-untyped-def]
+        t = time.perf_counter()
+        try:
+            return original(*args, **kwargs)
+        finally:
+            spent[0] += time.perf_counter() - t
+
+    forecaster.predict = predict
+    return spent
+
+
+def measure_interleaved(env_id: str, configs: list[dict], steps: int,
+                        block: int = 100) -> list[tuple[float, float | None]]:
+    """(steps/s, share of the time in the forecaster's own ``predict`` or None) of several
+    configs on one scene, run in alternating blocks of ``block`` steps (so a changing machine
+    load hits every config alike; their ratio is the robust figure)."""
     envs = [gym.make(env_id, config=overrides) for overrides in configs]
     action = np.array([1.0, 0.0], dtype=np.float32)
     for env in envs:
@@ -94,6 +121,7 @@ def measure_interleaved(env_id: str, configs: list[dict], steps: int, block: int
             _, _, te, tr, _ = env.step(action)
             if te or tr:
                 env.reset()
+    predicting = [_timed_predict(env) for env in envs]
     spent = [0.0] * len(envs)
     for _ in range(max(1, steps // block)):
         for i, env in enumerate(envs):
@@ -103,7 +131,8 @@ def measure_interleaved(env_id: str, configs: list[dict], steps: int, block: int
                 if te or tr:
                     env.reset()
             spent[i] += time.perf_counter() - start
-    return [max(1, steps // block) * block / t for t in spent]
+    done = max(1, steps // block) * block
+    return [(done / t, p[0] / t if p else None) for t, p in zip(spent, predicting, strict=True)]
 
 
 def main() -> None:
@@ -114,7 +143,7 @@ def main() -> None:
     args = ap.parse_args()
     ids = {scene: env_id for env_id, scene in crowdenv.ENV_IDS.items()}
     print(f"{'scene':<7} {'config':<34} {'steps/s':>8} {'pymunk share':>13} {'vs target':>10} "
-          f"{'vs base':>10}")
+          f"{'vs base':>10} {'predict share':>14} {'rest [us/step]':>15}")
     # a config right after its base config on each scene (interleaved with it)
     order = [c for c in args.configs if BASES.get(c) not in args.configs]
     for scene in args.scenes:
@@ -124,15 +153,21 @@ def main() -> None:
                 overrides, target = CONFIGS[config]
                 rate, share = measure(ids[scene], overrides, args.steps)
                 ratio = f"{rate / target:.2f}x" if target else "-"
-                print(f"{scene:<7} {config:<34} {rate:8.0f} {share:12.1%} {ratio:>10} {'-':>10}", flush=True)
+                print(f"{scene:<7} {config:<34} {rate:8.0f} {share:12.1%} {ratio:>10} {'-':>10} "
+                      f"{'-':>14} {'-':>15}", flush=True)
                 continue
             # a base and its variants interleaved in blocks of 100 steps (pymunk share not measured)
-            rates = measure_interleaved(ids[scene], [CONFIGS[name][0] for name in pair], args.steps)
-            for name, rate in zip(pair, rates, strict=True):
+            # (predict share: the time inside the forecaster's own predict; rest: the env's time
+            # per step outside it, the figure a plug-in should leave unchanged)
+            measured = measure_interleaved(ids[scene], [CONFIGS[name][0] for name in pair], args.steps)
+            for name, (rate, predict) in zip(pair, measured, strict=True):
                 target = CONFIGS[name][1]
                 ratio = f"{rate / target:.2f}x" if target else "-"
-                versus = f"{rate / rates[0]:.2f}x" if name != config else "-"
-                print(f"{scene:<7} {name:<34} {rate:8.0f} {'-':>12} {ratio:>10} {versus:>10}", flush=True)
+                versus = f"{rate / measured[0][0]:.2f}x" if name != config else "-"
+                inside = f"{predict:13.1%}" if predict is not None else f"{'-':>13}"
+                rest = f"{(1 - (predict or 0.0)) / rate * 1e6:15.0f}"
+                print(f"{scene:<7} {name:<34} {rate:8.0f} {'-':>12} {ratio:>10} {versus:>10} {inside} {rest}",
+                      flush=True)
 
 
 if __name__ == "__main__":
