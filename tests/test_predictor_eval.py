@@ -56,3 +56,75 @@ def test_social_loss_agent_selection_is_no_worse() -> None:
     _, scene = social_loss(pred, tgt, select="scene")
     _, agent = social_loss(pred, tgt, select="agent")
     assert agent["l1"] <= scene["l1"] + 1e-7
+
+
+def test_each_model_gets_its_own_published_row() -> None:
+    from predictor.evaluation.paper import SOCIAL_IMPLICIT_TABLE1, SOCIAL_STGCNN_TABLE1, paper_rows
+
+    stgcnn, implicit = SOCIAL_STGCNN_TABLE1.label, SOCIAL_IMPLICIT_TABLE1.label
+    splits = ["eth", "hotel", "univ", "zara1", "zara2"]
+    rows = paper_rows(["social_stgcnn"], splits)
+    assert list(rows) == [stgcnn]
+    assert rows[stgcnn]["eth"] == (0.64, 1.11, 3.73, 0.094, 6.83)
+    assert rows[stgcnn]["mean"] == (0.44, 0.75, 2.39, 0.104, 3.32)  # the paper's own mean
+    # the import path the entry point names finds the same row
+    assert list(paper_rows(["predictor.social_stgcnn:load_social_stgcnn"], ["eth"])) == [stgcnn]
+    assert list(paper_rows(["ours", "official", "social_stgcnn"], ["eth"])) == [implicit, stgcnn]
+    assert paper_rows(["some_module:make"], splits) == {}  # an unknown plug-in: no published row
+    two = paper_rows(["official"], ["hotel", "zara1"])[implicit]
+    assert two["mean"] == pytest.approx((0.225, 0.43, 1.15, 0.244, 0.915))
+    assert list(paper_rows(["official"], ["sdd"])) == ["paper (Table 2): Social-Implicit"]
+    assert paper_rows(["social_stgcnn"], ["sdd"]) == {}
+
+
+def test_the_table_prints_the_s_stgcnn_row_beside_it(
+    real_data: None, tmp_path, capsys: pytest.CaptureFixture[str]  # noqa: ANN001
+) -> None:
+    """``--forecaster social_stgcnn`` prints the paper's S-STGCNN row, not Social-Implicit's."""
+    from predictor.evaluate import main
+
+    main(["--forecaster", "social_stgcnn", "--split", "hotel", "--bon-samples", "2",
+          "--dist-samples", "0", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert "| paper (Table 1): S-STGCNN | 0.49/0.85<br>1.67/0.297<br>1.56 | 0.98 |" in out
+    assert "Social-Implicit" not in out
+
+
+def _run(seed: int, ade: float) -> dict:
+    row = {"ade": ade, "fde": 2 * ade, "amd": 1.0, "amv": 0.1, "kde": 2.0, "agents": 7}
+    return {"seed": seed, "bon_samples": 20, "dist_samples": 1000, "metrics": "predictor.metrics",
+            "results": {"social_stgcnn": {"eth": row, "hotel": {**row, "ade": ade + 1}}}}
+
+
+def test_the_seed_spread_pools_runs_into_mean_and_sd() -> None:
+    from predictor.evaluation.seed_spread import markdown, pool
+
+    pooled = pool([_run(0, 0.5), _run(1, 0.7), _run(2, 0.9)], "social_stgcnn")
+    assert pooled["seeds"] == [0, 1, 2] and pooled["splits"] == ["eth", "hotel"]
+    assert pooled["cells"]["eth"]["ade"]["mean"] == pytest.approx(0.7)
+    assert pooled["cells"]["eth"]["ade"]["sd"] == pytest.approx(0.2)  # the sample sd (ddof 1)
+    assert pooled["cells"]["mean"]["ade"]["values"] == pytest.approx([1.0, 1.2, 1.4])
+    assert pooled["cells"]["eth"]["amd"]["sd"] == 0.0
+    assert list(pooled["paper"]) == ["paper (Table 1): S-STGCNN"]
+    table = markdown(pooled)
+    assert "| ETH | 0.700 ± 0.200 / 1.400 ± 0.400 | 0.64/1.11 | 1.000 ± 0.000 / 0.100 ± 0.000 |" in table
+    assert "| mean | 1.200 ± 0.200 " in table  # the paper's mean of these two splits beside it
+    with pytest.raises(ValueError, match="seeds repeat"):
+        pool([_run(0, 0.5), _run(0, 0.7)], "social_stgcnn")
+    with pytest.raises(ValueError, match="2 or more"):
+        pool([_run(0, 0.5)], "social_stgcnn")
+    with pytest.raises(ValueError, match="'kalman' is not in a run"):
+        pool([_run(0, 0.5), _run(1, 0.7)], "kalman")
+
+
+def test_the_committed_social_stgcnn_table_is_the_committed_runs() -> None:
+    """docs/forecaster.md's Social-STGCNN table is what docs/results/table1_social_stgcnn.json
+    gives (regenerate: the command in predictor/evaluation/seed_spread.py)."""
+    from pathlib import Path
+
+    from predictor.evaluation.seed_spread import main
+
+    root = Path(__file__).resolve().parents[1]
+    assert main([str(root / "docs" / "results" / "table1_social_stgcnn.json"), "--from-pooled",
+                 "--model", "social_stgcnn", "--doc", str(root / "docs" / "forecaster.md"),
+                 "--check"]) == 0
