@@ -99,6 +99,24 @@ class GroundTruthForecaster:
         return np.repeat(out[:, :, None, :], num_samples, axis=2).astype(np.float32)
 
 
+def one_thread() -> None:
+    """One thread for the numerical libraries loaded in this process (BLAS, OpenMP, torch).
+
+    An env forecasts a few people per step: intra-op threads gain nothing there, and their
+    spinning workers slow the rest of the step (the Kalman example's Univ env stepped 2.3x slower
+    with OpenBLAS's default threads on 2 cores, every part of the step slowed alike), and with
+    several env processes on few cores the thread pools fight. Vector envs parallelise across
+    processes instead."""
+    import sys
+
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
 def make_forecaster(cfg: PredictorConfig, scene: str) -> Forecaster | GroundTruthForecaster | None:
     """The forecaster for an env of ``scene``; ``None`` for ``type: none``. A plug-in ``type``
     is built by its factory with ``split=scene`` and ``cfg.options``, and checked
@@ -106,8 +124,9 @@ def make_forecaster(cfg: PredictorConfig, scene: str) -> Forecaster | GroundTrut
     if not is_builtin_predictor(cfg.type):
         from predictor.plugins import make_plugin
 
-        fc: Forecaster = CheckedForecaster(
-            make_plugin(cfg.type, split=scene, **cfg.options), cfg.type, cfg.horizon)
+        plugin = make_plugin(cfg.type, split=scene, **cfg.options)
+        one_thread()  # after the factory, so the libraries it loaded are limited too
+        fc: Forecaster = CheckedForecaster(plugin, cfg.type, cfg.horizon)
         return MemoForecaster(fc) if cfg.memoise else fc
     if cfg.type == "none":
         return None
@@ -128,7 +147,7 @@ def make_forecaster(cfg: PredictorConfig, scene: str) -> Forecaster | GroundTrut
 
         # A 5.8K-parameter model gains nothing from intra-op threads, and with several env
         # processes on few cores the thread pools fight (a 10x slow-down measured): vector
-        # envs parallelise across processes instead.
+        # envs parallelise across processes instead (:func:`one_thread` for plug-ins).
         torch.set_num_threads(1)
         if cfg.type == "official":  # the authors' checkpoint for the split testing on this scene
             fc = load_official(scene)
