@@ -28,6 +28,10 @@ DATA_URL_ENV = "CROWDNAV_DATA_URL"
 UPSTREAM_BASE_URL = "https://raw.githubusercontent.com/abduallahmohamed/Social-Implicit/main/"
 #: the Social-STGCNN repository (branch master), the source of ``social_stgcnn_official/``
 STGCNN_UPSTREAM_BASE_URL = "https://raw.githubusercontent.com/abduallahmohamed/Social-STGCNN/master/"
+#: OpenTraj at the commit the scene geometry (``scene_maps/``: maps, homographies, frames) is from
+OPENTRAJ_UPSTREAM_BASE_URL = (
+    "https://raw.githubusercontent.com/crowdbotp/OpenTraj/97ec1d5e1b579f26febeaa9083705952deac338a/"
+)
 
 _REGISTRY_FILE = Path(__file__).with_name("registry.txt")
 
@@ -75,6 +79,8 @@ def upstream_path(relpath: str) -> str:
     if parts[0] == "social_stgcnn_official":
         split = Path(parts[-1]).stem
         return f"checkpoint/social-stgcnn-{split}/val_best.pth"
+    if parts[0] == "scene_maps":
+        return "datasets/" + "/".join(parts[1:])
     raise KeyError(f"no upstream location known for {relpath!r}")
 
 
@@ -86,6 +92,8 @@ def upstream_base_url(relpath: str) -> str:
         return override
     if relpath.split("/")[0] == "social_stgcnn_official":
         return STGCNN_UPSTREAM_BASE_URL
+    if relpath.split("/")[0] == "scene_maps":
+        return OPENTRAJ_UPSTREAM_BASE_URL
     return UPSTREAM_BASE_URL
 
 
@@ -111,7 +119,7 @@ def _how_to_get(relpath: str) -> str:
     return (
         f"Set ${DATA_DIR_ENV} to a folder holding '{relpath}' (the layout of the public "
         f"ETH/UCY copy: eth_ucy/raw/, eth_ucy/<split>/<part>/, social_implicit_official/, "
-        f"social_stgcnn_official/), or put the file at '{cache_dir() / relpath}', or allow a "
+        f"social_stgcnn_official/, scene_maps/), or put the file at '{cache_dir() / relpath}', or allow a "
         f"download from {upstream_base_url(relpath)}{upstream_path(relpath)}."
     )
 
