@@ -298,7 +298,8 @@ def derive(scene: str) -> dict:
         info["sources"] = [f"scene_maps/{folder}/annotated.svg", UCY_HOMOGRAPHY]
         info["transform"] = ("world [m] -> annotated.svg / reference.png pixels (x right, y down): the "
                              "inverse of students03/H.txt (centred pixels, y up or down: the better fit), "
-                             "rotated and shifted by the fit (mean depth of the recorded positions in the annotated obstacles)")
+                             "rotated and shifted by the fit (mean depth of the recorded positions in the "
+                             "annotated obstacles)")
         info["fit"] = {"shift_px": [round(float(params[0]), 2), round(float(params[1]), 2)],
                        "rotation_rad": round(float(params[2]), 4), "pixel_y_up": y_up,
                        "cost_px_other_y": round(fits[not y_up][2], 3),
