@@ -39,9 +39,16 @@ from agents.specs import (
     policy_label,
     policy_scene,
 )
-from agents.stats import PAIRED_OUTCOMES, PER_EPISODE_KEYS, mcnemar_exact, run_episodes, summarize
+from agents.stats import (
+    OBSTACLE_KEY,
+    PAIRED_OUTCOMES,
+    PER_EPISODE_KEYS,
+    mcnemar_exact,
+    run_episodes,
+    summarize,
+)
 from crowdenv.envs.sampling import WINDOW_PARTS
-from crowdenv.ids import SCENE_ENV_IDS
+from crowdenv.ids import SCENE_ENV_IDS, VERSIONS
 
 #: the row every other row of a scene is paired with (exact McNemar) in the markdown table
 REFERENCE_SPEC = "mpc:constant_velocity"
@@ -66,9 +73,11 @@ def evaluate(
     pedestrians: str = "replay",
     arrivals: dict[str, float] | None = None,
     window: str = "eval",
+    version: int = 0,
 ) -> list[dict[str, Any]]:
     """One summary row per (scene, policy) that applies to the scene (``window``: the episodes'
-    start-time windows, ``eval`` (the benchmark) or ``train``)."""
+    start-time windows, ``eval`` (the benchmark) or ``train``; ``version``: of the env ids,
+    1 = with the scene maps)."""
     rows = []
     for scene in scenes:
         for spec in specs:
@@ -81,8 +90,9 @@ def evaluate(
                 wrap = _recorder(rerun_path, scene, label, rerun_episodes, single=single)
             start = time.perf_counter()
             results = episode_results(spec, scene, range(seed, seed + episodes), wrap, pedestrians, arrivals,
-                                      window)
+                                      window, version)
             row = make_row(scene, spec, label, results, time.perf_counter() - start, pedestrians, window)
+            row["env_version"] = version
             rows.append(row)
             log_row(row, log)
     return rows
@@ -95,12 +105,13 @@ def applies(spec: str, scene: str) -> bool:
 
 
 def episode_results(spec: str, scene: str, seeds: Any, wrap: Any = None, pedestrians: str = "replay",
-                    arrivals: dict[str, float] | None = None, window: str = "eval") -> list[dict[str, Any]]:
+                    arrivals: dict[str, float] | None = None, window: str = "eval",
+                    version: int = 0) -> list[dict[str, Any]]:
     """Each episode's ``episode_metrics`` of ``spec`` on ``scene``, one episode per seed (on the
     ``window`` start-time windows, default the evaluation ones), in a freshly built env
     (:func:`evaluate_on_ray` runs chunks of seeds through this); ``pedestrians`` and
     ``arrivals``: as in :func:`build`."""
-    env, policy = build(spec, scene, wrap, pedestrians, arrivals)
+    env, policy = build(spec, scene, wrap, pedestrians, arrivals, version)
     try:
         return run_episodes(env, policy, seeds, window=window)
     finally:
@@ -121,7 +132,8 @@ def make_row(scene: str, spec: str, label: str, results: list[dict[str, Any]], w
 
 def evaluate_on_ray(specs: list[str], scenes: list[str], episodes: int, seed: int, chunk_episodes: int = 50,
                     log: Any = print, progress: bool = True, pedestrians: str = "replay",
-                    arrivals: dict[str, float] | None = None, window: str = "eval") -> list[dict[str, Any]]:
+                    arrivals: dict[str, float] | None = None, window: str = "eval",
+                    version: int = 0) -> list[dict[str, Any]]:
     """:func:`evaluate` with episode chunks as Ray tasks: the same rows (``wall_s``: sum of chunks)."""
     import functools
 
@@ -129,10 +141,11 @@ def evaluate_on_ray(specs: list[str], scenes: list[str], episodes: int, seed: in
     from agents.ray_tasks import shard_episodes
 
     cells = [(scene, spec) for scene in scenes for spec in specs if applies(spec, scene)]
-    run = functools.partial(this.episode_results, pedestrians=pedestrians, arrivals=arrivals, window=window)
+    run = functools.partial(this.episode_results, pedestrians=pedestrians, arrivals=arrivals, window=window,
+                            version=version)
     done = shard_episodes(cells, seed, episodes, chunk_episodes, run, progress=progress)
-    rows = [make_row(scene, spec, policy_label(spec), *done[scene, spec], pedestrians, window)
-            for scene, spec in cells]
+    rows = [{**make_row(scene, spec, policy_label(spec), *done[scene, spec], pedestrians, window),
+             "env_version": version} for scene, spec in cells]
     for row in rows:
         log_row(row, log)
     return rows
@@ -198,19 +211,21 @@ def markdown(rows: list[dict[str, Any]], episodes: int, seed: int, window: str =
     """The results table (rates with Wilson 95 % intervals; exact McNemar p against the scene's
     ``mpc:constant_velocity`` row where there is one)."""
     tests = paired_p(rows)
+    with_map = any(OBSTACLE_KEY in r for r in rows)  # the envs with a scene map (-v1)
+    faults = FAULT_COLUMNS + ((("obstacle", OBSTACLE_KEY),) if with_map else ())
     head = ("| scene | policy | success | collision | timeout | p (collision) | p (success) "
             "| time to goal [s] | path [m] | min dist [m] | intrusion | "
-            + " | ".join(c for c, _ in FAULT_COLUMNS) + " | "
+            + " | ".join(c for c, _ in faults) + " | "
             + " | ".join(c for c, _, _ in SOCIAL_COLUMNS) + " | "
             + " | ".join(c for c, _ in PRED_COLUMNS) + " |")
-    lines = [head, "|" + "---|" * (11 + len(FAULT_COLUMNS) + len(SOCIAL_COLUMNS) + len(PRED_COLUMNS))]
+    lines = [head, "|" + "---|" * (11 + len(faults) + len(SOCIAL_COLUMNS) + len(PRED_COLUMNS))]
     for i, r in enumerate(rows):
         t = tests.get(i, {})
         cells = [
             r["scene"], r["policy"], _rate(r, "success"), _rate(r, "collision"), _rate(r, "timeout"),
             _p(t.get("collision")), _p(t.get("success")),
             _num(r["time_to_goal"], 1), _num(r["path_length"], 1), _num(r["min_distance"], 2),
-            _num(r["intrusion_ratio"], 2), *(_num(r.get(k), 2) for _, k in FAULT_COLUMNS),
+            _num(r["intrusion_ratio"], 2), *(_num(r.get(k), 2) for _, k in faults),
             *(_num(r.get(k), d) for _, k, d in SOCIAL_COLUMNS), *(_num(r.get(k), 2) for _, k in PRED_COLUMNS),
         ]
         lines.append("| " + " | ".join(cells) + " |")
@@ -220,9 +235,10 @@ def markdown(rows: list[dict[str, Any]], episodes: int, seed: int, window: str =
                  "rates with Wilson 95 % intervals; p: exact McNemar test against the scene's "
                  "MPC (constant_velocity) row on the same episodes; privileged is an upper bound "
                  "(it reads everyone's true future from the replay); min dist between body "
-                 "surfaces (negative: overlap); robot fault / ped fault / just appeared: shares of all "
-                 "episodes ending in each kind of collision; SPL, min TTC (episodes with a finite one), "
-                 "irregularity, jerk, space compliance: docs/metrics.md.")
+                 "surfaces (negative: overlap); robot fault / ped fault / just appeared"
+                 + (" / obstacle" if len(faults) > len(FAULT_COLUMNS) else "")
+                 + ": shares of all episodes ending in each kind of collision; SPL, min TTC "
+                 "(episodes with a finite one), irregularity, jerk, space compliance: docs/metrics.md.")
     return "\n".join(lines)
 
 
@@ -250,6 +266,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                          "folders (agents/specs.py; default: the leaderboard's rows)")
     ap.add_argument("--scenes", nargs="+", choices=sorted(SCENE_IDS), default=list(SCENE_IDS))
     ap.add_argument("--episodes", type=int, default=200, help="episodes per policy and scene")
+    ap.add_argument("--env-version", type=int, choices=VERSIONS, default=0,
+                    help="the env ids' version: 0 open space, 1 with the scene maps' obstacles")
     ap.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
     ap.add_argument("--out", type=Path, default=RUNS_DIR / "eval", help="results folder")
     ap.add_argument("--window", choices=WINDOW_PARTS, default="eval",
@@ -302,10 +320,12 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
 
         init_ray(args.address, args.num_cpus)
         rows = evaluate_on_ray(specs, args.scenes, args.episodes, args.seed, args.chunk_episodes, log=log,
-                               pedestrians=args.pedestrians, arrivals=_arrivals(args), window=args.window)
+                               pedestrians=args.pedestrians, arrivals=_arrivals(args), window=args.window,
+                               version=args.env_version)
     else:
         rows = evaluate(specs, args.scenes, args.episodes, args.seed, args.rerun, args.rerun_episodes,
-                        log=log, pedestrians=args.pedestrians, arrivals=_arrivals(args), window=args.window)
+                        log=log, pedestrians=args.pedestrians, arrivals=_arrivals(args), window=args.window,
+                        version=args.env_version)
     for r in rows:  # portable paths in the outputs
         r["spec"] = _relative(r["spec"])
     write(rows, args.out, args.episodes, args.seed, argv, args.window)

@@ -39,7 +39,7 @@ from agents.ppo.candidate_actions import action_mode
 from agents.ppo.pipeline import env_overrides, wrap_pipeline
 from agents.settings import parse_settings
 from crowdenv.envs.config import PredictorType
-from crowdenv.ids import SCENE_ENV_IDS
+from crowdenv.ids import SCENE_ENV_IDS_BY_VERSION
 from predictor.plugins import installed_plugins, is_import_path, unknown_forecaster_message
 
 BASELINES = ("goal", "orca", "stand_still")  #: env without forecasts
@@ -291,16 +291,17 @@ def policy_scene(spec: str) -> str | None:
 
 
 def build(spec: str, scene: str, rerun: Any = None, pedestrians: str = "replay",
-          arrivals: dict[str, float] | None = None) -> tuple[Any, Any]:
+          arrivals: dict[str, float] | None = None, version: int = 0) -> tuple[Any, Any]:
     """(env, policy) for a spec on ``scene``; ``rerun``: a callable wrapping the raw env;
     ``pedestrians``: ``replay`` or ``reactive`` (the scenario's ``pedestrians.model``);
-    ``arrivals``: overrides of the scenario's ``arrivals`` options."""
+    ``arrivals``: overrides of the scenario's ``arrivals`` options; ``version``: of the env id
+    (1: with the scene map)."""
     scenario = {"pedestrians": {"model": pedestrians}, "arrivals": dict(arrivals or {})}
     import gymnasium as gym
 
     import crowdenv  # noqa: F401
 
-    env_id = SCENE_ENV_IDS[scene]
+    env_id = SCENE_ENV_IDS_BY_VERSION[version][scene]
     if spec in ("goal", "orca"):
         env = gym.make(env_id, predictor="none", **scenario)
         if rerun is not None:

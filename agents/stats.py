@@ -16,6 +16,8 @@ RATE_KEYS = ("success", "collision", "timeout", "out_of_bounds")
 FAULT_KEYS = ("collision_robot_fault", "collision_pedestrian_fault", "collision_just_appeared")
 # 0/1 outcomes kept per episode in results.json, for paired tests (:func:`mcnemar_exact`)
 PER_EPISODE_KEYS = ("success", "collision", *FAULT_KEYS)
+#: the collision kind of the envs with a scene map: the robot touched an obstacle
+OBSTACLE_KEY = "collision_obstacle"
 #: the outcomes paired tests compare by default (agents/compare.py, the evaluation table)
 PAIRED_OUTCOMES = ("collision", "success")
 # social metrics (crowdenv.envs.social_metrics, docs/metrics.md) and, in the reactive mode,
@@ -94,6 +96,8 @@ def summarize(results: Sequence[dict[str, float]]) -> dict[str, Any]:
     for key in FAULT_KEYS:
         k = float(sum(r.get(key, 0.0) for r in results))
         out[key] = k / n if n else math.nan
+    if any(OBSTACLE_KEY in r for r in results):  # the envs with a scene map (-v1)
+        out[OBSTACLE_KEY] = float(sum(r.get(OBSTACLE_KEY, 0.0) for r in results)) / n
     for key in MEAN_KEYS + SOCIAL_KEYS + PREDICTION_KEYS:
         values = np.array([r[key] for r in results if key in r], dtype=np.float64)
         finite = values[np.isfinite(values)]

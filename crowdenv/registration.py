@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from crowdenv.ids import ENV_IDS
+from crowdenv.ids import ENV_ID_VERSIONS, ENV_IDS
 
 
 def register_envs() -> None:
@@ -20,5 +20,5 @@ def register_envs() -> None:
             id=env_id,
             entry_point="crowdenv.envs.crowd_nav:CrowdNavEnv",
             max_episode_steps=None,
-            kwargs={"scene": scene},
+            kwargs={"scene": scene, "version": ENV_ID_VERSIONS[env_id]},
         )

@@ -69,3 +69,9 @@ arrivals:                   # pedestrians whose track begins during the episode;
   start_goal_clearance: 0.0 # [m] start and goal at least this far from where such tracks begin
   intangible_time: 0.0      # [s] contacts within a track's first seconds are counted
                             # (intangible_contacts), not collisions
+map:                        # the scene's static obstacles (scenarios/maps/<scene>.yaml); on in -v1
+  enabled: false            # obstacles in the simulator and the sampling, the map observation entry
+  obstacle_clearance: 0.2   # [m] start and goal at least robot radius + this from every obstacle
+  grid_resolution: 0.1      # [m] occupancy grid on which the goal must be reachable at the robot's radius
+  lidar_beams: 16           # observation "map": range readings to obstacles only (not people),
+  lidar_range: 8.0          # [m] evenly spaced from the robot frame's x axis, capped at this

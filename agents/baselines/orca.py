@@ -187,8 +187,11 @@ class OrcaPolicy:
     def for_env(cls, env: Any, params: OrcaParams | None = None) -> OrcaPolicy:
         return cls(env.unwrapped.cfg, params)
 
-    def velocity(self, robot: np.ndarray, peds: np.ndarray, mask: np.ndarray) -> Vec:
-        """New velocity [m/s] in the robot frame for one observation."""
+    def velocity(self, robot: np.ndarray, peds: np.ndarray, mask: np.ndarray,
+                 ranges: np.ndarray | None = None) -> Vec:
+        """New velocity [m/s] in the robot frame for one observation; with the observation's map
+        ``ranges`` (B,) [m], every beam's hit point is a static obstacle (a still point the robot
+        keeps its radius plus the safety margin from, all the avoidance its own)."""
         r, p, dt = self.cfg.robot, self.params, self.cfg.control_period
         v = (float(robot[0]), float(robot[1]))
         gx, gy = float(robot[2]), float(robot[3])
@@ -203,6 +206,13 @@ class OrcaPolicy:
             rel_vel = (v[0] - float(row[2]), v[1] - float(row[3]))
             radius = float(robot[4]) + float(row[4]) + p.safety_margin
             lines.append(orca_line(rel_pos, rel_vel, v, radius, p.time_horizon, dt, p.responsibility))
+        if ranges is not None:
+            b = len(ranges)
+            for i in np.flatnonzero(ranges < self.cfg.map.lidar_range):
+                a = 2.0 * math.pi * i / b
+                rel_pos = (float(ranges[i]) * math.cos(a), float(ranges[i]) * math.sin(a))
+                radius = float(robot[4]) + p.safety_margin
+                lines.append(orca_line(rel_pos, v, v, radius, p.time_horizon, dt, 1.0))
         count, result = _lp2(lines, r.max_speed, pref, False)
         if count < len(lines):
             result = _lp3(lines, count, r.max_speed, result)
@@ -220,9 +230,11 @@ class OrcaPolicy:
         robots = robot if batched else robot[None]
         peds = np.asarray(obs["pedestrians"]).reshape(len(robots), -1)
         masks = np.asarray(obs["pedestrian_mask"]).reshape(len(robots), -1)
+        maps = (np.asarray(obs["map"]).reshape(len(robots), -1) if "map" in obs
+                else [None] * len(robots))
         vmax = self.cfg.robot.max_speed
         actions = np.array(
-            [self.velocity(rb, pd, mk) for rb, pd, mk in zip(robots, peds, masks, strict=True)],
+            [self.velocity(rb, pd, mk, mp) for rb, pd, mk, mp in zip(robots, peds, masks, maps, strict=True)],
             dtype=np.float64,
         ) / vmax
         actions = np.clip(actions, -1.0, 1.0).astype(np.float32)

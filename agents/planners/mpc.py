@@ -152,9 +152,12 @@ class MpcPlanner:
         closest = _closest(goal, np.zeros(2), self.velocities, horizon)
         return (closest - np.linalg.norm(goal)) / (self.max_speed * horizon)
 
-    def plan(self, goal: np.ndarray, knots: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    def plan(self, goal: np.ndarray, knots: np.ndarray, valid: np.ndarray,
+             ranges: np.ndarray | None = None, robot_radius: float = 0.0) -> np.ndarray:
         """Velocity (2,) [m/s] for ``goal`` (2,) [m] and pedestrian knots (K, T+1, S, 2) [m]
-        (knot 0 now, then one per forecast step), ``valid`` (K, T+1)."""
+        (knot 0 now, then one per forecast step), ``valid`` (K, T+1). With the observation's
+        map ``ranges`` (B,) [m], candidates whose first velocity held over the horizon would
+        bring the robot (``robot_radius`` [m]) onto an obstacle are rejected."""
         p = self.params
         knots = knots[:, : p.horizon_steps + 1]
         valid = valid[:, : p.horizon_steps + 1]
@@ -181,6 +184,11 @@ class MpcPlanner:
             time_to_contact = np.minimum(contact.min(axis=1), horizon).mean(axis=1)
         score = progress + p.risk_weight * risk
         feasible = chance <= p.chance_threshold
+        hits = None
+        if ranges is not None:
+            held = self.velocities[:, None, :] * (np.arange(p.horizon_steps + 1) * self.dt)[None, :, None]
+            hits = obstacle_hits(held, ranges, robot_radius)
+            feasible &= ~hits
         if feasible.any():
             best = int(np.argmin(np.where(feasible, score, np.inf)))
         else:  # no safe candidate: put the bare contact (no safety margin) off as long as possible
@@ -193,6 +201,8 @@ class MpcPlanner:
                     bare = self.contact(self.paths[:, : knots.shape[1]], knots, valid, self.dt,
                                         bare_reach)
                     time_to_contact = np.minimum(bare.min(axis=1), horizon).mean(axis=1)
+            if hits is not None:  # onto an obstacle: the last resort
+                time_to_contact = np.where(hits, -1.0, time_to_contact)
             best = int(np.lexsort((score, -np.round(time_to_contact, 6)))[0])
         self.last_scores = {"progress": progress, "risk": risk, "chance": chance, "score": score,
                             "feasible": feasible, "time_to_contact": time_to_contact}
@@ -204,6 +214,18 @@ class MpcPlanner:
         branch (``contingency``) with every pedestrian sample, at ``reach`` [m]."""
         contact = self.contact(self.paths[:, : knots.shape[1]], knots, valid, self.dt, reach)
         return contact.reshape(len(self.velocities), len(self.second), *contact.shape[1:])
+
+
+def obstacle_hits(paths: np.ndarray, ranges: np.ndarray, radius: float) -> np.ndarray:
+    """(C,) bool: a knot of the robot-frame ``paths`` (C, n, 2) [m] lies beyond the free range
+    along its direction, less ``radius`` [m]: the lesser of the two neighbouring map ``ranges``
+    (B,) [m], beam i at ``2 pi i / B`` (the observation's ``map`` entry)."""
+    b = len(ranges)
+    angle = np.mod(np.arctan2(paths[..., 1], paths[..., 0]), 2.0 * np.pi) * (b / (2.0 * np.pi))
+    lo = np.floor(angle).astype(np.int64) % b
+    free = np.minimum(ranges[lo], ranges[(lo + 1) % b])
+    dist = np.hypot(paths[..., 0], paths[..., 1])
+    return ((dist > 0.0) & (dist > free - radius)).any(axis=1)
 
 
 def _contingency_time(contact: np.ndarray, horizon: float) -> np.ndarray:
@@ -324,7 +346,8 @@ class MpcPolicy:
         """Action (2,) in [-1, 1] for one observation."""
         knots, valid = observation_knots(obs, self.cfg, self.source)
         goal = np.asarray(obs["robot"], dtype=np.float64)[2:4]
-        v = self.planner.plan(goal, knots, valid)
+        ranges = np.asarray(obs["map"], dtype=np.float64) if "map" in obs else None
+        v = self.planner.plan(goal, knots, valid, ranges, self.cfg.robot.radius)
         return (v / self.cfg.robot.max_speed).astype(np.float32)
 
     def predict(

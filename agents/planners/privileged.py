@@ -70,5 +70,10 @@ class PrivilegedPolicy:
         self, obs: Any = None, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, None]:
         goal, knots, valid = self.future_knots()
-        v = self.planner.plan(goal, knots, valid)
+        ranges = None
+        if self.env.map_checks is not None:  # the map in the planner's frame (towards the goal)
+            origin = self.env.world.robot_position
+            heading = math.atan2(self.env.goal[1] - origin[1], self.env.goal[0] - origin[0])
+            ranges = self.env.map_checks.ranges(origin, heading).astype(np.float64)
+        v = self.planner.plan(goal, knots, valid, ranges, self.cfg.robot.radius)
         return (v / self.cfg.robot.max_speed).astype(np.float32), None

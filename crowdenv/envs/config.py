@@ -149,6 +149,17 @@ class ArrivalsConfig:
 
 
 @dataclass(frozen=True)
+class MapConfig:
+    """``map``: the scene's static obstacles (:func:`crowdenv.maps.load_map`); off by default."""
+
+    enabled: bool  # obstacles in the simulator, the sampling and the observation's ``map`` entry
+    obstacle_clearance: float  # [m] start and goal this far beyond the robot's radius from obstacles
+    grid_resolution: float  # [m] occupancy grid of the goal-reachability check
+    lidar_beams: int  # range readings over the map only, evenly spaced from the robot's heading
+    lidar_range: float  # [m] readings are capped here
+
+
+@dataclass(frozen=True)
 class ScenarioConfig:
     scene: str
     recordings: tuple[str, ...]
@@ -167,6 +178,7 @@ class ScenarioConfig:
     predictor: PredictorConfig
     pedestrians: PedestriansConfig
     arrivals: ArrivalsConfig
+    map: MapConfig
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @property
@@ -399,6 +411,13 @@ def validate(cfg: ScenarioConfig) -> None:
     for key in ("start_goal_clearance", "intangible_time"):
         if getattr(cfg.arrivals, key) < 0:
             raise ValueError(f"arrivals.{key}: must be >= 0, got {getattr(cfg.arrivals, key)}")
+    m = cfg.map
+    if m.lidar_beams < 1:
+        raise ValueError(f"map.lidar_beams: must be >= 1, got {m.lidar_beams}")
+    for key in ("grid_resolution", "lidar_range"):
+        _positive(getattr(m, key), f"map.{key}")
+    if m.obstacle_clearance < 0:
+        raise ValueError(f"map.obstacle_clearance: must be >= 0, got {m.obstacle_clearance}")
     check_forecaster_name_key(cfg.predictor.type)
     check_num_samples(cfg.predictor.num_samples, "predictor.num_samples")
     if not is_builtin_predictor(cfg.predictor.type) and cfg.predictor.horizon != PRED_LEN:

@@ -26,6 +26,7 @@ from crowdenv.envs.observation import (
     robot_entry,
     rotation,
 )
+from crowdenv.envs.obstacles import MapChecks
 from crowdenv.envs.reward import step_reward
 from crowdenv.envs.sampling import choose_window, sample_start_goal
 from crowdenv.envs.social_metrics import SocialStats
@@ -35,6 +36,8 @@ from crowdenv.sim.world import CrowdWorld
 from predictor.history import OBS_LEN
 
 RESET_OPTIONS = ("window", "recording", "start_time", "start", "goal")
+#: env id version -> the config layer it puts under ``config`` and the keyword overrides
+VERSION_LAYERS: dict[int, dict[str, Any]] = {0: {}, 1: {"map": {"enabled": True}}}
 
 
 @cache
@@ -70,6 +73,11 @@ class CrowdNavEnv(gym.Env):
     | history | (K, 8, 2) | their positions over the last 2.8 s, 0.4 s apart, current last [m] |
     | history_mask | (K, 8) | 1 where observed, 0 where padded (by the earliest observed position) |
     | predictions | (K, 12, S, 2) | S forecast samples per future step, 0.4 s apart [m] |
+    | map | (B,) | -v1: range to the nearest obstacle along B beams, capped [m] |
+
+    The ``map`` entry (``map.enabled``; B = ``map.lidar_beams``) is a 2-D lidar over the scene
+    map only (not the people): beam i at ``2 pi i / B`` from the robot frame's x axis, each
+    reading capped at ``map.lidar_range``.
 
     Pedestrian velocities are backward differences over 0.4 s (what a robot could observe).
 
@@ -81,12 +89,15 @@ class CrowdNavEnv(gym.Env):
 
     ## Episode End
     Terminated on success (the robot's path passes within its radius of the goal), collision
-    (pymunk contact with a pedestrian or wall) or leaving the bounds; truncated at the time
+    (pymunk contact with a pedestrian, a wall or a map obstacle: kind ``obstacle``) or leaving
+    the bounds; truncated at the time
     limit (40 s). ``info`` flags why (``is_success``, ``collision``, ``timeout``,
     ``out_of_bounds``); the final step's ``info["episode_metrics"]`` summarises the episode.
 
     ## Version History
     * v0: initial release.
+    * v1: the scene's static obstacles (``map.enabled``): in the simulator, the start and goal
+      sampling and the observation's ``map`` entry; a contact is a collision of kind ``obstacle``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
@@ -96,14 +107,17 @@ class CrowdNavEnv(gym.Env):
         scene: str = "eth",
         render_mode: str | None = None,
         config: dict[str, Any] | None = None,
+        version: int = 0,
         **overrides: Any,
     ) -> None:
-        """``config`` then the keyword ``overrides`` are deep-merged onto the scene's scenario
-        (one rule, later wins; ``predictor="none"`` is short for ``predictor={"type": "none"}``
-        in both)."""
+        """The id ``version``'s layer (:data:`VERSION_LAYERS`), then ``config``, then the keyword
+        ``overrides`` are deep-merged onto the scene's scenario (one rule, later wins;
+        ``predictor="none"`` is short for ``predictor={"type": "none"}`` in both)."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} not in {self.metadata['render_modes']}")
-        self.cfg: ScenarioConfig = load_scenario(scene, config, overrides)
+        if version not in VERSION_LAYERS:
+            raise ValueError(f"version: expected one of {sorted(VERSION_LAYERS)}, got {version!r}")
+        self.cfg: ScenarioConfig = load_scenario(scene, VERSION_LAYERS[version], config, overrides)
         self.render_mode = render_mode
         self.observation_space = build_space(self.cfg)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -120,6 +134,8 @@ class CrowdNavEnv(gym.Env):
         )
         self._online_step = -1
         self._worlds: dict[str, CrowdWorld] = {}
+        self._map_checks: dict[str, MapChecks] = {}  # per recording (its extent)
+        self.map_checks: MapChecks | None = None  # the current recording's, with map.enabled
         self.world: CrowdWorld | None = None
         self.goal = np.zeros(2)
         self._stats = EpisodeStats(self.cfg.intrusion_distance)
@@ -157,6 +173,7 @@ class CrowdNavEnv(gym.Env):
                 robot_max_speed=self.cfg.robot.max_speed,
                 walls=self.cfg.walls,
                 reactive=self._avoidance(),
+                scene_map=MapChecks.scene_map(self.cfg) if self.cfg.map.enabled else None,
             )
             ratio = self.cfg.control_period / world.substep
             if abs(ratio - round(ratio)) > 1e-6:
@@ -186,10 +203,11 @@ class CrowdNavEnv(gym.Env):
         if "start_time" in options:
             t0 = float(options["start_time"])
         self.world = self._world_for(recording)
+        self.map_checks = self._checks_for(recording) if self.cfg.map.enabled else None
         k0 = int(round(t0 / ANNOTATION_DT))
         if not 0 <= k0 < self.world.replay.num_steps - 1:
             raise ValueError(f"options['start_time']: {t0} s is outside recording {recording!r}")
-        start, goal = sample_start_goal(self.cfg, self.world.replay, k0, self.np_random)
+        start, goal = sample_start_goal(self.cfg, self.world.replay, k0, self.np_random, self.map_checks)
         if "start" in options:
             start = self._point(options["start"], "start")
         if "goal" in options:
@@ -218,11 +236,25 @@ class CrowdNavEnv(gym.Env):
         self._path: list[np.ndarray] = [self.world.robot_position]
         return self._observe(), self._info(False, False, False, False)
 
-    @staticmethod
-    def _point(value: Any, name: str) -> np.ndarray:
+    def _checks_for(self, recording: str) -> MapChecks:
+        checks = self._map_checks.get(recording)
+        if checks is None:
+            checks = self._map_checks[recording] = MapChecks(self.cfg, self._bounds())
+        return checks
+
+    def _point(self, value: Any, name: str) -> np.ndarray:
+        """An explicit start or goal: a finite (x, y) [m] inside the scene's bounds and, with the
+        map, outside every obstacle (else ``ValueError`` naming the point and the reason)."""
         p = np.asarray(value, dtype=np.float64)
         if p.shape != (2,) or not np.isfinite(p).all():
             raise ValueError(f"options[{name!r}]: expected a finite (x, y) in metres, got {value!r}")
+        x0, y0, x1, y1 = self._bounds()
+        if not (x0 <= p[0] <= x1 and y0 <= p[1] <= y1):
+            raise ValueError(f"options[{name!r}]: {p.tolist()} is outside the scene's extent "
+                             f"[{x0:.2f}, {y0:.2f}, {x1:.2f}, {y1:.2f}] m")
+        reason = self.map_checks.why_not(p) if self.map_checks is not None else None
+        if reason is not None:
+            raise ValueError(f"options[{name!r}]: {p.tolist()}: {reason}")
         return p
 
     # --- dynamics --------------------------------------------------------------------------
@@ -270,8 +302,8 @@ class CrowdNavEnv(gym.Env):
         self._path.append(after)
 
         collision_kind = None
-        if contacts.wall:
-            collision_kind = "robot"
+        if contacts.wall:  # a map obstacle (-v1), or a configured wall: the robot's fault (v0)
+            collision_kind = "obstacle" if self.map_checks is not None else "robot"
         intangible = self.cfg.arrivals.intangible_time
         ordered = sorted(contacts.states, key=contact_order)  # not pymunk's history-dependent order
         for state in ordered:
@@ -316,7 +348,8 @@ class CrowdNavEnv(gym.Env):
             replay = world.replay
             info["collided_with"] = [int(replay.ped_ids[state.column]) for state in ordered]
         if collision:
-            info["collision_kind"] = collision_kind  # "robot", "pedestrian" or "just_appeared"
+            # "robot", "pedestrian", "just_appeared" or "obstacle" (a wall or map obstacle)
+            info["collision_kind"] = collision_kind
         if self._done:
             info["episode_metrics"] = self._stats.summary(
                 success=success,
@@ -327,6 +360,8 @@ class CrowdNavEnv(gym.Env):
             )
             metrics = info["episode_metrics"]
             metrics.update(episode_flags(collision_kind))
+            if self.map_checks is not None:
+                metrics["collision_obstacle"] = float(collision_kind == "obstacle")
             metrics["intangible_contacts"] = float(self._intangible_contacts)
             metrics.update(
                 self._social.summary(
@@ -489,6 +524,8 @@ class CrowdNavEnv(gym.Env):
         chosen, cols = self._observed_columns()
         hist, hist_valid = self.world.track.history(cols, self._now_step, o.history_steps)
         obs = {"robot": robot_entry(cfg, self.world.robot_velocity, self.goal - origin, rot)}
+        if self.map_checks is not None:
+            obs["map"] = self.map_checks.ranges(origin, self._heading())
         offsets = self._now_pos[chosen] - origin
         obs.update(pedestrian_entries(cfg, offsets, hist, hist_valid, origin, rot, ANNOTATION_DT))
         if self.forecaster is not None:
@@ -511,6 +548,7 @@ class CrowdNavEnv(gym.Env):
             "time": world.time,
             "bounds": self._bounds(),
             "walls": self.cfg.walls,
+            "obstacles": [] if self.map_checks is None else list(self.map_checks.map.polygons),
             "robot_position": world.robot_position,
             "robot_heading": self._heading(),
             "robot_radius": self.cfg.robot.radius,

@@ -36,6 +36,8 @@ def logical_shapes(cfg: ScenarioConfig) -> dict[str, tuple[int, ...]]:
         "history": (k, h, 2),
         "history_mask": (k, h),
     }
+    if cfg.map.enabled:
+        shapes["map"] = (cfg.map.lidar_beams,)  # range readings to obstacles [m]
     if p.type != "none":
         shapes["predictions"] = (k, p.horizon, p.num_samples, 2)
         if p.summary:
@@ -71,6 +73,8 @@ def build_space(cfg: ScenarioConfig) -> spaces.Dict:
         "history": _box(-lim, lim, (size["history"],)),
         "history_mask": _box(0.0, 1.0, (size["history_mask"],)),
     }
+    if "map" in shapes:
+        entries["map"] = _box(0.0, cfg.map.lidar_range, shapes["map"])
     if "predictions" in shapes:
         entries["predictions"] = _box(-lim, lim, (size["predictions"],))
     if "prediction_mean" in shapes:

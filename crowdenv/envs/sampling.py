@@ -6,6 +6,7 @@ import numpy as np
 
 from crowdenv.data.trajectories import ANNOTATION_DT
 from crowdenv.envs.config import ScenarioConfig
+from crowdenv.envs.obstacles import MapChecks
 from crowdenv.sim.replay import PedestrianReplay
 
 WINDOW_PARTS = ("train", "eval")
@@ -52,11 +53,14 @@ def clear_of_arrivals(cfg: ScenarioConfig, arrivals: np.ndarray, point: np.ndarr
 
 
 def sample_start_goal(
-    cfg: ScenarioConfig, replay: PedestrianReplay, k: int, rng: np.random.Generator
+    cfg: ScenarioConfig, replay: PedestrianReplay, k: int, rng: np.random.Generator,
+    checks: MapChecks | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Start and goal [m] uniform in ``sampling.region``, at least ``min_start_goal_distance``
     apart and both clear of the pedestrians present at step ``k`` (and, with
-    ``arrivals.start_goal_clearance`` > 0, that far from where the episode's new tracks begin)."""
+    ``arrivals.start_goal_clearance`` > 0, that far from where the episode's new tracks begin).
+    With the scene map (``checks``) both also keep ``robot.radius + map.obstacle_clearance``
+    from every obstacle and the goal is reachable from the start at the robot's radius."""
     s = cfg.sampling
     arrivals = arrival_points(cfg, replay, k) if cfg.arrivals.start_goal_clearance > 0 else None
     lo = np.array(s.region[:2])
@@ -66,11 +70,14 @@ def sample_start_goal(
         goal = rng.uniform(lo, hi)
         if np.linalg.norm(goal - start) < s.min_start_goal_distance:
             continue
-        if clear_of_pedestrians(cfg, replay, start, k) and clear_of_pedestrians(cfg, replay, goal, k):
-            if arrivals is None or (
-                clear_of_arrivals(cfg, arrivals, start) and clear_of_arrivals(cfg, arrivals, goal)
-            ):
-                return start, goal
+        if not (clear_of_pedestrians(cfg, replay, start, k) and clear_of_pedestrians(cfg, replay, goal, k)):
+            continue
+        if arrivals is not None and not (
+            clear_of_arrivals(cfg, arrivals, start) and clear_of_arrivals(cfg, arrivals, goal)
+        ):
+            continue
+        if checks is None or (checks.clear(start) and checks.clear(goal) and checks.reachable(start, goal)):
+            return start, goal
     raise RuntimeError(
         f"no start/goal pair found in {s.max_tries} tries (sampling.region {s.region}, "
         f"min_start_goal_distance {s.min_start_goal_distance} m) at step {k}"

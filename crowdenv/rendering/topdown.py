@@ -71,6 +71,8 @@ def draw_scene(snap: dict[str, Any], width: int = 480) -> np.ndarray:
     canvas = Canvas(snap["bounds"], width)
     for x0, y0, x1, y1 in snap["walls"]:
         canvas.polyline(np.array([[x0, y0], [x1, y1]]), WALL)
+    for ring in snap.get("obstacles", []):  # the scene map's obstacle outlines (closed)
+        canvas.polyline(np.vstack([ring, ring[:1]]), WALL)
     if "forecast" in snap and len(snap["forecast"]):
         canvas.points(snap["forecast"].reshape(-1, 2), FORECAST)
     for hist, valid in zip(snap["histories"], snap["history_valid"], strict=True):

@@ -17,6 +17,7 @@ import numpy as np
 import pymunk
 
 from crowdenv.data.trajectories import ANNOTATION_DT
+from crowdenv.maps import SceneMap
 from crowdenv.sim.avoidance import AvoidanceParams, decide_interval
 from crowdenv.sim.replay import PedestrianReplay
 
@@ -84,8 +85,12 @@ class CrowdWorld:
         walls: tuple[tuple[float, float, float, float], ...] = (),  # [m]
         max_substep_travel: float | None = None,  # [m]; default min(radius)
         reactive: AvoidanceParams | None = None,
+        scene_map: SceneMap | None = None,
     ) -> None:
         self.replay = replay
+        #: the static obstacles: static pymunk segments the robot collides with (a ``wall``
+        #: contact); simulated pedestrians never step into them; replayed ones are untouched
+        self.scene_map = scene_map
         self.reactive = reactive
         self.robot_radius = robot_radius
         self.pedestrian_radius = pedestrian_radius
@@ -114,6 +119,11 @@ class CrowdWorld:
             seg = pymunk.Segment(self.space.static_body, (x0, y0), (x1, y1), 0.0)
             seg.collision_type = WALL
             self.space.add(seg)
+        if scene_map is not None:
+            for (x0, y0), (x1, y1) in scene_map.segments:
+                seg = pymunk.Segment(self.space.static_body, (x0, y0), (x1, y1), 0.0)
+                seg.collision_type = WALL
+                self.space.add(seg)
         self.robot = pymunk.Body(1.0, float("inf"))  # no rotation from contacts
         self._robot_shape = pymunk.Circle(self.robot, robot_radius)
         self._robot_shape.collision_type = ROBOT
@@ -229,7 +239,22 @@ class CrowdWorld:
             q.neighbour_distance, q.robot_margin, q.weight, q.rejoin_tolerance, q.displace_arrivals,
             ANNOTATION_DT,
         )
+        if self.scene_map is not None and self.simulated.any():
+            self._keep_out_of_obstacles(k)
         return self._ped_velocity
+
+    def _keep_out_of_obstacles(self, k: int) -> None:
+        """Reactive mode: a simulated pedestrian whose chosen move from step ``k`` to ``k + 1``
+        would cross an obstacle boundary (or end inside one) waits where it is instead."""
+        assert self.scene_map is not None
+        cols = np.flatnonzero(self.simulated)
+        positions = self.track.positions
+        a, b = positions[k, cols], positions[k + 1, cols]
+        blocked = self.scene_map.crosses(a, b) | self.scene_map.contains(b)
+        if blocked.any():
+            stuck = cols[blocked]
+            positions[k + 1, stuck] = positions[k, stuck]
+            self._ped_velocity[stuck] = 0.0
 
     def pedestrian_velocities(self, cols: np.ndarray) -> np.ndarray:
         """(n, 2) [m/s] velocities of pedestrians ``cols`` over the current interval."""

@@ -4,7 +4,7 @@ Entity layout (all positions in world coordinates [m], 2-D):
 
 | entity | archetype | content |
 |---|---|---|
-| world/bounds, world/walls | LineStrips2D | scene bounds and static walls |
+| world/bounds, world/walls, world/obstacles | LineStrips2D | bounds, walls, the map's obstacles |
 | world/pedestrians | Points2D | positions, radii, a stable colour and a label per pedestrian id |
 | world/histories | LineStrips2D | each pedestrian's observed last 2.8 s |
 | world/predictions/t01 .. t12 | Points2D | the S forecast samples of every pedestrian for that future step |
@@ -122,6 +122,9 @@ class RerunRecorder(gym.Wrapper):
         )
         if snap["walls"]:
             self._world("world/walls", rr.LineStrips2D([[[a, b], [c, d]] for a, b, c, d in snap["walls"]]))
+        if snap.get("obstacles"):
+            rings = [np.vstack([ring, ring[:1]]) for ring in snap["obstacles"]]
+            self._world("world/obstacles", rr.LineStrips2D(rings, colors=[200, 60, 60]))
         ids = snap["pedestrian_ids"]
         colours = np.array([id_colour(i) for i in ids], dtype=np.uint8).reshape(-1, 4)
         self._world(
