@@ -232,10 +232,12 @@ def test_reactive_env_checkers(env_id: str) -> None:
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
+    # made first: gymnasium warns that a -v0 id has a newer version when it is made
+    envs = gym.make(env_id, pedestrians=REACTIVE), gym.make(env_id, pedestrians=REACTIVE)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        check_env(gym.make(env_id, pedestrians=REACTIVE).unwrapped)
-        sb3_check_env(gym.make(env_id, pedestrians=REACTIVE), warn=True)
+        check_env(envs[0].unwrapped)
+        sb3_check_env(envs[1], warn=True)
 
 
 # --- arrivals options -------------------------------------------------------------------------
