@@ -5,10 +5,12 @@
 Prints steps/s, the share of time spent inside pymunk's ``Space.step``, and each figure's
 ratio to its target (3,000 steps/s without predictions, 1,500 with constant-velocity S=20,
 1,000 with Social-Implicit S=20 and online metrics, with replayed or reactive pedestrians).
-A ``<config>+reactive`` measured with ``<config>`` also prints its ratio to it: the two envs run
-in alternating blocks of 100 steps on the same scene, so a changing machine load hits both::
+A ``<config>+reactive`` or ``<config>+map`` (the scene map on: the ``-v1`` ids) measured with
+``<config>`` also prints its ratio to it: the envs run in alternating blocks of 100 steps on the
+same scene, so a changing machine load hits them alike::
 
     python benchmarks/env_speed.py --configs social_implicit+metrics social_implicit+metrics+reactive
+    python benchmarks/env_speed.py --configs social_implicit+metrics social_implicit+metrics+map
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ import gymnasium as gym
 import numpy as np
 import pymunk
 
-import crowdenv
+import crowdenv  # noqa: F401  (registers the ids)
+from crowdenv.ids import SCENE_ENV_IDS
 
 CONFIGS = {
     "none": ({"predictor": {"type": "none"}}, 3000.0),
@@ -36,7 +39,12 @@ CONFIGS = {
         1000.0,
     ),
 }
+CONFIGS["social_implicit+metrics+map"] = (
+    {**CONFIGS["social_implicit+metrics"][0], "map": {"enabled": True}}, 1000.0)
+CONFIGS["none+map"] = ({**CONFIGS["none"][0], "map": {"enabled": True}}, None)
 REACTIVE = "+reactive"
+MAP = "+map"
+VARIANTS = (REACTIVE, MAP)  #: measured interleaved with the config they extend
 
 
 def measure(env_id: str, overrides: dict, steps: int) -> tuple[float, float]:
@@ -95,29 +103,37 @@ def measure_interleaved(env_id: str, configs: list[dict], steps: int, block: int
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=3000)
-    ap.add_argument("--scenes", nargs="+", default=list(crowdenv.ENV_IDS.values()))
+    ap.add_argument("--scenes", nargs="+", default=list(SCENE_ENV_IDS))
     ap.add_argument("--configs", nargs="+", default=["none", "constant_velocity"], choices=list(CONFIGS))
     args = ap.parse_args()
-    ids = {scene: env_id for env_id, scene in crowdenv.ENV_IDS.items()}
+    ids = SCENE_ENV_IDS  # the -v0 ids; "+map" turns the map on (what the -v1 ids do)
     print(f"{'scene':<7} {'config':<34} {'steps/s':>8} {'pymunk share':>13} {'vs target':>10} "
-          f"{'vs replay':>10}")
-    # a reactive config right after its replay config on each scene (back to back)
-    order = [c for c in args.configs if not c.endswith(REACTIVE) or c[: -len(REACTIVE)] not in args.configs]
+          f"{'vs base':>10}")
+
+    def base(config: str) -> str | None:
+        """The config a variant extends, when measured too."""
+        for suffix in VARIANTS:
+            if config.endswith(suffix) and config[: -len(suffix)] in args.configs:
+                return config[: -len(suffix)]
+        return None
+
+    # each variant right after its base config on each scene (interleaved)
+    order = [c for c in args.configs if base(c) is None]
     for scene in args.scenes:
         for config in order:
-            pair = [config] + [c for c in args.configs if c == config + REACTIVE]
+            pair = [config] + [c for c in args.configs if base(c) == config]
             if len(pair) == 1:
                 overrides, target = CONFIGS[config]
                 rate, share = measure(ids[scene], overrides, args.steps)
                 ratio = f"{rate / target:.2f}x" if target else "-"
                 print(f"{scene:<7} {config:<34} {rate:8.0f} {share:12.1%} {ratio:>10} {'-':>10}", flush=True)
                 continue
-            # replay and reactive interleaved in blocks of 100 steps (pymunk share not measured)
+            # the base and its variants interleaved in blocks of 100 steps (pymunk share not measured)
             rates = measure_interleaved(ids[scene], [CONFIGS[name][0] for name in pair], args.steps)
             for name, rate in zip(pair, rates, strict=True):
                 target = CONFIGS[name][1]
                 ratio = f"{rate / target:.2f}x" if target else "-"
-                versus = f"{rate / rates[0]:.2f}x" if name.endswith(REACTIVE) else "-"
+                versus = f"{rate / rates[0]:.2f}x" if name != config else "-"
                 print(f"{scene:<7} {name:<34} {rate:8.0f} {'-':>12} {ratio:>10} {versus:>10}", flush=True)
 
 

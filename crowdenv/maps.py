@@ -3,7 +3,8 @@
 Each scene's map is a committed file ``scenarios/maps/<scene>.yaml`` (derived from the datasets'
 own maps by ``experiments/scene_maps.py``, which records the sources and the transform in it).
 :func:`load_map` reads it into a :class:`SceneMap`, whose queries are vectorised numpy over all
-points and all segments at once (no Python loop over segments). Inside means inside an odd number
+points and all segments at once (no Python loop over segments; the range readings the env takes every step are one numba kernel).
+Inside means inside an odd number
 of the polygons' rings (even-odd rule), so a ring drawn inside another is a hole.
 
 No gymnasium, torch or pymunk here: the simulator, the env and the planners all use this module.
@@ -17,6 +18,7 @@ from functools import cache
 
 import numpy as np
 import yaml
+from numba import njit
 
 from crowdenv.ids import SCENE_TITLES
 
@@ -122,23 +124,8 @@ class SceneMap:
         to the first obstacle boundary, ``max_range`` where none is nearer (a 2-D lidar over
         the map only)."""
         o = np.asarray(origin, dtype=np.float64)
-        out = np.full(len(angles), float(max_range))
-        if not len(self.segments):
-            return out
-        near = self.segments_near(o, max_range)
-        if not len(near):
-            return out
-        u = np.stack([np.cos(angles), np.sin(angles)], axis=1)  # (N, 2)
-        c = near[:, 0] - o  # (M, 2)
-        e = near[:, 1] - near[:, 0]
-        # o + t u = c0 + s e: solve with 2-D cross products
-        denom = u[:, None, 0] * e[None, :, 1] - u[:, None, 1] * e[None, :, 0]  # (N, M)
-        safe = np.where(denom != 0.0, denom, 1.0)
-        t = (c[None, :, 0] * e[None, :, 1] - c[None, :, 1] * e[None, :, 0]) / safe
-        s = (c[None, :, 0] * u[:, None, 1] - c[None, :, 1] * u[:, None, 0]) / safe
-        hit = (denom != 0.0) & (t >= 0.0) & (s >= 0.0) & (s <= 1.0)
-        t = np.where(hit, t, np.inf).min(axis=1)
-        return np.minimum(t, out)
+        a = np.ascontiguousarray(angles, dtype=np.float64)
+        return _ray_ranges(o[0], o[1], a, self.segments, float(max_range))
 
     def segments_near(self, point: np.ndarray, radius: float) -> np.ndarray:
         """(m, 2, 2) [m] the segments with a point within ``radius`` [m] of ``point`` (a cheap
@@ -172,6 +159,27 @@ class SceneMap:
             occupied[lo:lo + 4096] = hit
         grid.occupied[:] = occupied.reshape(rows, cols)
         return grid
+
+
+@njit(cache=True)
+def _ray_ranges(ox, oy, angles, segments, max_range):  # type: ignore[no-untyped-def]
+    """(N,) [m] from (ox, oy) along each of ``angles`` to the first of ``segments`` (M, 2, 2)."""
+    out = np.full(len(angles), max_range)
+    for i in range(len(angles)):
+        ux, uy = np.cos(angles[i]), np.sin(angles[i])
+        best = max_range
+        for m in range(segments.shape[0]):
+            cx, cy = segments[m, 0, 0] - ox, segments[m, 0, 1] - oy
+            ex, ey = segments[m, 1, 0] - segments[m, 0, 0], segments[m, 1, 1] - segments[m, 0, 1]
+            denom = ux * ey - uy * ex
+            if denom == 0.0:
+                continue
+            t = (cx * ey - cy * ex) / denom  # along the ray
+            s = (cx * uy - cy * ux) / denom  # along the segment
+            if t >= 0.0 and 0.0 <= s <= 1.0 and t < best:
+                best = t
+        out[i] = best
+    return out
 
 
 def map_resource(scene: str) -> importlib.resources.abc.Traversable:

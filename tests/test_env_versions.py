@@ -23,6 +23,11 @@ PINNED: dict[str, str] = {
     "CrowdNav-Univ-v0": "b690f69e7c55382d06e8448f0c7ecb335b65264c3507b489ffb6f1454838b92f",
     "CrowdNav-Zara1-v0": "2dc19136072cd551f85426430a3dddebe2579622594864acf76a3a225b7a1f63",
     "CrowdNav-Zara2-v0": "6722fd79304188c095b4bff9717bfa60eb2b8a64af15a0e022a5d9c20c949199",
+    "CrowdNav-ETH-v1": "cf2f839491e51bba93300580e0e4a7c099507810949af2217fbbc85ae16e5907",
+    "CrowdNav-Hotel-v1": "42c653d00e19ce4a4cefb8bff0fdf9439f94a931b3894d37d3e9686a7ff4c497",
+    "CrowdNav-Univ-v1": "59dd1f7c1724de35347925197546eaf7a2f8babb32421592d0d39849835a006f",
+    "CrowdNav-Zara1-v1": "ab746e57553e25c175e1ce92f9fba00f2477f5f161d8ac68312a51f8bd9ee9e1",
+    "CrowdNav-Zara2-v1": "4c6c1dc6fc308773dabccd4705cb25a078d76747f6a63e6e22762181dcfc1aa2",
 }
 SEEDS = (0, 1)
 STEPS = 60  # per episode [steps of 0.4 s]; an episode that ends sooner is reset with the next seed

@@ -136,11 +136,12 @@ def test_replay_is_unchanged_by_the_map() -> None:
 
 
 def _reactive_episodes(scene: str, episodes: int) -> int:
-    """Goal-seeking episodes in the reactive mode; how often a pedestrian was inside an obstacle."""
+    """Goal-seeking episodes in the reactive mode; how often a pedestrian was inside an obstacle
+    (and at least one pedestrian was simulated)."""
     m = load_map(scene)
     env = gym.make(V1[scene], predictor="none", pedestrians={"model": "reactive"})
     u = env.unwrapped
-    inside = 0
+    inside = simulated = 0
     for seed in range(episodes):
         env.reset(seed=seed)
         done = False
@@ -149,7 +150,9 @@ def _reactive_episodes(scene: str, episodes: int) -> int:
             done = terminated or truncated
             _, pos = u.world.track.state_at(u.world.time)
             inside += int(m.contains(pos).sum())
+            simulated += int(u.world.simulated.sum())
         assert not m.contains(u.world.track.positions[:, u.world.modified].reshape(-1, 2)).any()
+    assert simulated > 0
     return inside
 
 
@@ -161,3 +164,30 @@ def test_reactive_pedestrians_stay_out_of_obstacles() -> None:
 @pytest.mark.parametrize("scene", SCENES)
 def test_reactive_pedestrians_stay_out_of_obstacles_over_200_episodes(scene: str) -> None:
     assert _reactive_episodes(scene, 40) == 0  # 40 per scene, 200 in all
+
+
+def test_a_simulated_pedestrian_never_steps_into_an_obstacle() -> None:
+    """The rule itself: a chosen move crossing an obstacle boundary, or ending inside one, becomes
+    a wait at the current position (velocity 0); a free move is kept."""
+    from crowdenv.data.trajectories import Recording
+    from crowdenv.maps import SceneMap
+    from crowdenv.sim import AvoidanceParams, CrowdWorld, PedestrianReplay
+
+    box = SceneMap("box", (np.array([[-1.0, 0.5], [10.0, 0.5], [10.0, 0.7], [-1.0, 0.7]]),), (-2, -2, 12, 2))
+    steps = np.repeat(np.arange(10), 2)
+    ids = np.tile([1, 2], 10)
+    xy = np.stack([np.repeat(np.arange(10) * 0.4, 2), np.tile([0.0, -1.0], 10)], axis=1)
+    replay = PedestrianReplay.from_recording(Recording("synthetic", steps, ids, xy))
+    params = AvoidanceParams(interaction_radius=4.0, rejoin_time=1.2, max_speed=2.0, time_horizon=3.0,
+                             neighbour_distance=3.0, robot_margin=0.2, weight=1.0, rejoin_tolerance=0.01)
+    world = CrowdWorld(replay, reactive=params, scene_map=box)
+    world.reset(0, (8.0, -1.8))
+    world.simulated[:] = True
+    p = world.track.positions
+    p[1, 0] = (0.4, 1.0)  # jumps over the wall
+    p[1, 1] = (0.4, -0.9)  # a free move
+    world._ped_velocity[:] = [(1.0, 2.5), (1.0, 0.25)]
+    world._keep_out_of_obstacles(0)
+    np.testing.assert_array_equal(p[1, 0], p[0, 0])
+    np.testing.assert_array_equal(world._ped_velocity[0], [0.0, 0.0])
+    np.testing.assert_array_equal(p[1, 1], [0.4, -0.9])
