@@ -3,9 +3,9 @@
 Each scene's map is a committed file ``scenarios/maps/<scene>.yaml`` (derived from the datasets'
 own maps by ``experiments/scene_maps.py``, which records the sources and the transform in it).
 :func:`load_map` reads it into a :class:`SceneMap`, whose queries are vectorised numpy over all
-points and all segments at once (no Python loop over segments; the range readings the env takes every step are one numba kernel).
-Inside means inside an odd number
-of the polygons' rings (even-odd rule), so a ring drawn inside another is a hole.
+points and all segments at once (no Python loop over segments; the range readings the env takes
+every step are one numba kernel). Inside means inside an odd number of the polygons' rings
+(even-odd rule), so a ring drawn inside another is a hole.
 
 No gymnasium, torch or pymunk here: the simulator, the env and the planners all use this module.
 """

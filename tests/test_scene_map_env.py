@@ -58,7 +58,7 @@ def test_v1_is_v0_with_the_map_on() -> None:
 @pytest.mark.parametrize("env_id", ["CrowdNav-ETH-v0", "CrowdNav-ETH-v1"])
 def test_explicit_points_outside_the_extent_are_rejected(env_id: str) -> None:
     env = gym.make(env_id, predictor="none")
-    with pytest.raises(ValueError, match=r"options\['start'\]: \[1000000.0, 1000000.0\] is outside the scene"):
+    with pytest.raises(ValueError, match=r"options\['start'\]: \[1000000.0, 1000000.0\] is outside"):
         env.reset(seed=0, options={"start": (1e6, 1e6)})
     with pytest.raises(ValueError, match=r"options\['goal'\].*outside the scene's extent"):
         env.reset(seed=0, options={"goal": (-1e3, 0.0)})
