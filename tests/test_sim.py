@@ -76,7 +76,8 @@ def test_constructed_collision_at_expected_step(replay: PedestrianReplay) -> Non
     j, k0, point = _collision_case(replay)
     env = CrowdNavEnv("eth", predictor="none")
     expected = _first_contact_step(replay, k0, point, 0.6)
-    env.reset(seed=0, options={"start_time": k0 * ANNOTATION_DT, "start": point, "goal": point + [0, 9]})
+    # a goal 2 m away (inside the scene: a point outside its bounds is rejected); the robot stands
+    env.reset(seed=0, options={"start_time": k0 * ANNOTATION_DT, "start": point, "goal": point + [0, 2]})
     for step in range(1, 40):
         _, reward, terminated, truncated, info = env.step(np.zeros(2))
         if terminated:
@@ -141,8 +142,9 @@ def test_out_of_bounds_terminates(replay: PedestrianReplay) -> None:
     env = CrowdNavEnv("eth", predictor="none")
     x0, y0, x1, y1 = replay.bounds
     start = np.array([x0 - 0.8, (y0 + y1) / 2])
-    env.reset(seed=0, options={"start": start, "goal": start + [-20.0, 0.0]})
-    _, reward, terminated, _, info = env.step(np.array([1.0, 0.0]))
+    # the goal inside the scene (a point outside its bounds is rejected); the robot backs away from it
+    env.reset(seed=0, options={"start": start, "goal": start + [5.0, 0.0]})
+    _, reward, terminated, _, info = env.step(np.array([-1.0, 0.0]))
     assert terminated and info["out_of_bounds"] and reward < -0.2
 
 
