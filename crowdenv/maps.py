@@ -217,3 +217,26 @@ def load_map(scene: str) -> SceneMap:
     if not resource.is_file():
         raise ValueError(f"scene {scene!r} has no map file {MAP_PACKAGE}/{MAP_FOLDER}/{scene}.yaml")
     return parse_map(resource.read_text(encoding="utf-8"), f"scenarios/{MAP_FOLDER}/{scene}.yaml")
+
+
+#: the columns of :func:`maps_table`
+TABLE_HEAD = ("| scene | sources | violations before: positions, steps | after | obstacle area cleared "
+              "by the correction [m²] | hand edits |\n|---|---|---|---|---|---|")
+
+
+def maps_table() -> str:
+    """The markdown table of every committed map's provenance and violation counts (from the
+    files themselves; docs/environment.md holds it, written by ``experiments/scene_maps.py``)."""
+    rows = [TABLE_HEAD]
+    for scene in sorted(SCENE_TITLES):
+        info = load_map(scene).info
+        before, after = info["violations_before"], info["violations_after"]
+        c = info["correction"]
+        edits = "svg paths " + ", ".join(info["hand_edits"]["svg_paths_made_walkable"]) + " walkable" \
+            if "hand_edits" in info else "none"
+        rows.append(
+            f"| {SCENE_TITLES[scene]} | {', '.join(f'`{s}`' for s in info['sources'])} "
+            f"| {before['positions_inside']}, {before['steps_crossing']} of {before['positions']}, "
+            f"{before['steps']} | {after['positions_inside']}, {after['steps_crossing']} "
+            f"| {c['area_cleared_m2']} of {c['obstacle_area_m2_before']} | {edits} |")
+    return "\n".join(rows)

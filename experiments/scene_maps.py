@@ -34,7 +34,7 @@ from PIL import Image  # noqa: E402
 from scipy import ndimage, optimize, spatial  # noqa: E402
 
 from crowdenv.data import SCENE_RECORDINGS, data_path, load_recording  # noqa: E402
-from crowdenv.maps import SceneMap, parse_map  # noqa: E402
+from crowdenv.maps import SceneMap, load_map, maps_table, parse_map  # noqa: E402
 
 RESOLUTION = 0.05  # [m] raster cell
 CARVE_MARGIN = 0.15  # [m] free space kept around every recorded position and step
@@ -60,6 +60,8 @@ HAND_EDITS = {
 }
 OUT_MAPS = Path("scenarios/maps")
 OUT_IMAGES = Path("docs/images/maps")
+DOC = Path("docs/environment.md")  #: holds :func:`crowdenv.maps.maps_table` between the markers
+BEGIN, END = "<!-- scene-maps:begin", "<!-- scene-maps:end -->"
 
 
 # --- sources --------------------------------------------------------------------------------------
@@ -384,6 +386,18 @@ def main() -> None:
         info = derive(scene)
         print(scene, "before:", info["violations_before"], "after:", info["violations_after"],
               "fit:", info.get("fit"), "correction:", info["correction"], flush=True)
+    if not args.check:
+        load_map.cache_clear()
+        write_table()
+
+
+def write_table() -> None:
+    """Put :func:`crowdenv.maps.maps_table` between the markers of ``docs/environment.md``."""
+    text = DOC.read_text()
+    head, rest = text.split(BEGIN, 1)
+    marker, _, tail = rest.partition("\n")
+    _, _, after = tail.partition(END)
+    DOC.write_text(f"{head}{BEGIN}{marker}\n{maps_table()}\n{END}{after}")
 
 
 if __name__ == "__main__":

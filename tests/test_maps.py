@@ -74,3 +74,12 @@ def test_no_recorded_position_or_step_is_in_an_obstacle(scene: str, real_data: N
             assert not crossing.any(), f"{name}: a recorded step crosses an obstacle boundary"
         x0, y0, x1, y1 = m.extent
         assert (xy >= [x0, y0]).all() and (xy <= [x1, y1]).all()
+
+
+def test_the_docs_table_is_the_map_files() -> None:
+    from pathlib import Path
+
+    from crowdenv.maps import maps_table
+
+    doc = (Path(__file__).parents[1] / "docs" / "environment.md").read_text()
+    assert maps_table() in doc, "docs/environment.md: rerun experiments/scene_maps.py to write the table"
