@@ -31,6 +31,7 @@ with ``source="velocity"`` (``mpc:none``), extrapolates the observed velocities 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any, Literal
@@ -156,7 +157,7 @@ class MpcPlanner:
              ranges: np.ndarray | None = None, robot_radius: float = 0.0) -> np.ndarray:
         """Velocity (2,) [m/s] for ``goal`` (2,) [m] and pedestrian knots (K, T+1, S, 2) [m]
         (knot 0 now, then one per forecast step), ``valid`` (K, T+1). With the observation's
-        map ``ranges`` (B,) [m], candidates whose first velocity held over the horizon would
+        map ``ranges`` (B,) [m], candidates whose first velocity held over ``chance_horizon`` would
         bring the robot (``robot_radius`` [m]) onto an obstacle are rejected."""
         p = self.params
         knots = knots[:, : p.horizon_steps + 1]
@@ -185,8 +186,9 @@ class MpcPlanner:
         score = progress + p.risk_weight * risk
         feasible = chance <= p.chance_threshold
         hits = None
-        if ranges is not None:
-            held = self.velocities[:, None, :] * (np.arange(p.horizon_steps + 1) * self.dt)[None, :, None]
+        if ranges is not None:  # the first velocity held over the chance horizon
+            steps = int(math.ceil(p.chance_horizon / self.dt - 1e-9))
+            held = self.velocities[:, None, :] * (np.arange(steps + 1) * self.dt)[None, :, None]
             hits = obstacle_hits(held, ranges, robot_radius)
             feasible &= ~hits
         if feasible.any():
