@@ -73,5 +73,5 @@ map:                        # the scene's static obstacles (scenarios/maps/<scen
   enabled: false            # obstacles in the simulator and the sampling, the map observation entry
   obstacle_clearance: 0.2   # [m] start and goal at least robot radius + this from every obstacle
   grid_resolution: 0.1      # [m] occupancy grid on which the goal must be reachable at the robot's radius
-  lidar_beams: 16           # observation "map": range readings to obstacles only (not people),
+  lidar_beams: 32           # observation "map": range readings to obstacles only (not people),
   lidar_range: 8.0          # [m] evenly spaced from the robot frame's x axis, capped at this

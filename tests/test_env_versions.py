@@ -23,11 +23,11 @@ PINNED: dict[str, str] = {
     "CrowdNav-Univ-v0": "b690f69e7c55382d06e8448f0c7ecb335b65264c3507b489ffb6f1454838b92f",
     "CrowdNav-Zara1-v0": "2dc19136072cd551f85426430a3dddebe2579622594864acf76a3a225b7a1f63",
     "CrowdNav-Zara2-v0": "6722fd79304188c095b4bff9717bfa60eb2b8a64af15a0e022a5d9c20c949199",
-    "CrowdNav-ETH-v1": "cf2f839491e51bba93300580e0e4a7c099507810949af2217fbbc85ae16e5907",
-    "CrowdNav-Hotel-v1": "42c653d00e19ce4a4cefb8bff0fdf9439f94a931b3894d37d3e9686a7ff4c497",
-    "CrowdNav-Univ-v1": "59dd1f7c1724de35347925197546eaf7a2f8babb32421592d0d39849835a006f",
-    "CrowdNav-Zara1-v1": "ab746e57553e25c175e1ce92f9fba00f2477f5f161d8ac68312a51f8bd9ee9e1",
-    "CrowdNav-Zara2-v1": "4c6c1dc6fc308773dabccd4705cb25a078d76747f6a63e6e22762181dcfc1aa2",
+    "CrowdNav-ETH-v1": "f1cd8e17c20db10db4dafb88ab418f61c02482817d72c58e97de12bb79b37fff",
+    "CrowdNav-Hotel-v1": "e1d841e2016c4955bf500cb401e32830296b1ec5cb5c84d7e832b749c9049dda",
+    "CrowdNav-Univ-v1": "37cb470db08d82626265c597d537a675c007015d38bd3d1905b6dc51372cc238",
+    "CrowdNav-Zara1-v1": "84eec0b1a66408a7217b3116880588d3007275fee7ed42f0c8723570cc9d66a7",
+    "CrowdNav-Zara2-v1": "79788b50516e9fdf0b59f51d271088736c38d1315c988218c453f7f5ba642f9b",
 }
 SEEDS = (0, 1)
 STEPS = 60  # per episode [steps of 0.4 s]; an episode that ends sooner is reset with the next seed

@@ -154,11 +154,14 @@ class MpcPlanner:
         return (closest - np.linalg.norm(goal)) / (self.max_speed * horizon)
 
     def plan(self, goal: np.ndarray, knots: np.ndarray, valid: np.ndarray,
-             ranges: np.ndarray | None = None, robot_radius: float = 0.0) -> np.ndarray:
+             ranges: np.ndarray | None = None, robot_radius: float = 0.0,
+             blocked: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
         """Velocity (2,) [m/s] for ``goal`` (2,) [m] and pedestrian knots (K, T+1, S, 2) [m]
         (knot 0 now, then one per forecast step), ``valid`` (K, T+1). With the observation's
         map ``ranges`` (B,) [m], candidates whose first velocity held over ``chance_horizon`` would
-        bring the robot (``robot_radius`` [m]) onto an obstacle are rejected."""
+        bring the robot (``robot_radius`` [m], plus the safety margin) onto an obstacle are
+        rejected; ``blocked`` (paths
+        (C, n, 2) -> (C,) bool) replaces that test with an exact one (the privileged planner's)."""
         p = self.params
         knots = knots[:, : p.horizon_steps + 1]
         valid = valid[:, : p.horizon_steps + 1]
@@ -186,10 +189,11 @@ class MpcPlanner:
         score = progress + p.risk_weight * risk
         feasible = chance <= p.chance_threshold
         hits = None
-        if ranges is not None:  # the first velocity held over the chance horizon
+        if ranges is not None or blocked is not None:  # the first velocity held over chance_horizon
             steps = int(math.ceil(p.chance_horizon / self.dt - 1e-9))
             held = self.velocities[:, None, :] * (np.arange(steps + 1) * self.dt)[None, :, None]
-            hits = obstacle_hits(held, ranges, robot_radius)
+            reach = robot_radius + p.safety_margin
+            hits = blocked(held) if blocked is not None else obstacle_hits(held, ranges, reach)
             feasible &= ~hits
         if feasible.any():
             best = int(np.argmin(np.where(feasible, score, np.inf)))
@@ -218,16 +222,44 @@ class MpcPlanner:
         return contact.reshape(len(self.velocities), len(self.second), *contact.shape[1:])
 
 
+def map_outline(ranges: np.ndarray) -> np.ndarray:
+    """(m, 2, 2) [m] robot-frame segments of what the map ``ranges`` (B,) [m] (beam i at
+    ``2 pi i / B``: the observation's ``map`` entry) show: each beam's hit point, joined to the
+    next beam's when that one hits too (readings at the cap are no hit)."""
+    b = len(ranges)
+    beam = 2.0 * np.pi * np.arange(b) / b
+    points = np.stack([ranges * np.cos(beam), ranges * np.sin(beam)], axis=1)
+    hit = ranges < ranges.max() if ranges.min() < ranges.max() else np.zeros(b, dtype=bool)
+    nxt = np.roll(np.arange(b), -1)
+    joined = hit & hit[nxt]
+    dots = np.stack([points[hit], points[hit]], axis=1)
+    chords = np.stack([points[joined], points[nxt][joined]], axis=1)
+    return np.concatenate([dots, chords])
+
+
 def obstacle_hits(paths: np.ndarray, ranges: np.ndarray, radius: float) -> np.ndarray:
-    """(C,) bool: a knot of the robot-frame ``paths`` (C, n, 2) [m] lies beyond the free range
-    along its direction, less ``radius`` [m]: the lesser of the two neighbouring map ``ranges``
-    (B,) [m], beam i at ``2 pi i / B`` (the observation's ``map`` entry)."""
+    """(C,) bool: a knot of the robot-frame ``paths`` (C, n, 2) [m] after the first (the robot,
+    at the origin) comes within ``radius`` [m] of the :func:`map_outline` of ``ranges`` (or, for a
+    robot already closer, closer than it is now), or lies beyond the free range along its
+    direction less ``radius`` (the lesser of its two neighbouring beams' readings)."""
     b = len(ranges)
     angle = np.mod(np.arctan2(paths[..., 1], paths[..., 0]), 2.0 * np.pi) * (b / (2.0 * np.pi))
     lo = np.floor(angle).astype(np.int64) % b
     free = np.minimum(ranges[lo], ranges[(lo + 1) % b])
     dist = np.hypot(paths[..., 0], paths[..., 1])
-    return ((dist > 0.0) & (dist > free - radius)).any(axis=1)
+    beyond = ((dist > 0.0) & (dist > free - radius)).any(axis=1)
+    outline = map_outline(ranges)
+    if not len(outline):
+        return beyond
+    a, d = outline[:, 0], outline[:, 1] - outline[:, 0]
+    length2 = np.where((d * d).sum(axis=1) > 0.0, (d * d).sum(axis=1), 1.0)
+    ap = paths[:, :, None, :] - a[None, None]  # (C, n, m, 2)
+    t = np.clip((ap * d).sum(axis=-1) / length2, 0.0, 1.0)
+    off = ap - t[..., None] * d
+    gap2 = (off * off).sum(axis=-1).min(axis=2)  # (C, n) squared distance to the outline
+    limit2 = min(radius * radius, float(gap2[:, 0].min()))  # the robot may stay as close as it is
+    near = (gap2[:, 1:] < limit2 - 1e-12).any(axis=1)
+    return beyond | near
 
 
 def _contingency_time(contact: np.ndarray, horizon: float) -> np.ndarray:

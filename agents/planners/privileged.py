@@ -66,14 +66,23 @@ class PrivilegedPolicy:
         knots = rel.transpose(1, 0, 2)[:, :, None, :]  # (n, T+1, 1, 2)
         return (goal - origin) @ rot, np.ascontiguousarray(knots), np.ascontiguousarray(there.T)
 
+    def _blocked(self, paths: np.ndarray) -> np.ndarray:
+        """(C,) bool: the robot-frame ``paths`` (C, n, 2) [m] bring the robot onto a map obstacle
+        (the exact map: closer than its radius plus the safety margin to a boundary, or across one)."""
+        scene_map = self.env.map_checks.map
+        origin = self.env.world.robot_position
+        goal = self.env.goal
+        rot = rotation(math.atan2(goal[1] - origin[1], goal[0] - origin[0]))
+        world = paths @ rot.T + origin  # back from the planner's frame
+        reach = self.cfg.robot.radius + self.planner.params.safety_margin
+        gap = scene_map.distance(world.reshape(-1, 2)).reshape(world.shape[:2])
+        near = gap[:, 1:] < min(reach, float(gap[:, 0].min())) - 1e-9  # no closer than it is now
+        across = scene_map.crosses(world[:, 1], world[:, -1])
+        return near.any(axis=1) | across
+
     def predict(
         self, obs: Any = None, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, None]:
         goal, knots, valid = self.future_knots()
-        ranges = None
-        if self.env.map_checks is not None:  # the map in the planner's frame (towards the goal)
-            origin = self.env.world.robot_position
-            heading = math.atan2(self.env.goal[1] - origin[1], self.env.goal[0] - origin[0])
-            ranges = self.env.map_checks.ranges(origin, heading).astype(np.float64)
-        v = self.planner.plan(goal, knots, valid, ranges, self.cfg.robot.radius)
+        v = self.planner.plan(goal, knots, valid, blocked=self._blocked if self.env.map_checks else None)
         return (v / self.cfg.robot.max_speed).astype(np.float32), None
