@@ -18,7 +18,7 @@ from typing import Any
 
 from agents.specs import build
 from crowdenv.envs.sampling import WINDOW_PARTS
-from crowdenv.ids import ENV_IDS
+from crowdenv.ids import ENV_ID_VERSIONS, ENV_IDS
 
 
 def record(
@@ -38,7 +38,8 @@ def record(
     def recorder(env: Any) -> Any:
         return RerunRecorder(env, out, application_id="crowdenv")
 
-    env, agent = build(policy, ENV_IDS[bare], rerun=recorder, pedestrians=pedestrians)
+    env, agent = build(policy, ENV_IDS[bare], rerun=recorder, pedestrians=pedestrians,
+                       version=ENV_ID_VERSIONS[bare])
     try:
         for i in range(episodes):
             obs, _ = env.reset(seed=seed + i, options={"window": window})

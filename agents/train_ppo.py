@@ -52,6 +52,7 @@ from agents.ppo.split_vec_env import AUTO_LOCAL_MAX_CPUS, VEC_ENV_KINDS, build_v
 from agents.settings import merge, merge_settings, parse_settings
 from agents.specs import planner_settings
 from crowdenv.envs.config import SOCIAL_IMPLICIT_TYPES
+from crowdenv.ids import ENV_ID_VERSIONS
 from predictor.plugins import is_plugin, unknown_forecaster_message
 
 HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
@@ -319,7 +320,8 @@ def resolve_run(args: argparse.Namespace) -> RunSettings:
     planner_costs = args.planner_costs == "on" or (
         args.planner_costs == "auto" and bool(hp.get("planner_costs", False)))
     pipeline = pipeline_for(args.predictor, actions=actions, planner_costs=planner_costs,
-                            planner=pipeline_planner(hp, args.planner_set))
+                            planner=pipeline_planner(hp, args.planner_set),
+                            scene_map=ENV_ID_VERSIONS[env_id] >= 1)
     # a planner-scored policy starts as its planner: no warm start unless asked for (--pretrain bc)
     skip_pretrain = args.init_from is not None or (planner_costs and args.pretrain == "auto")
     pretrain_cfg = None if skip_pretrain else pretrain_config(hp, args)

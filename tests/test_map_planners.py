@@ -57,3 +57,13 @@ def test_orca_keeps_off_the_wall() -> None:
     action, _ = policy.predict({"robot": robot, "pedestrians": peds, "pedestrian_mask": mask,
                                 "map": _ranges().astype(np.float32)})
     np.testing.assert_allclose(action, np.array(v) / cfg.robot.max_speed, rtol=1e-6)
+
+
+def test_a_ppo_pipeline_on_v1_observes_the_scaled_ranges(real_data: None) -> None:
+    from agents.ppo.pipeline import make_env, pipeline_for
+
+    pipe = pipeline_for("none", scene_map=True)
+    assert "map" in pipe["keys"] and "map" not in pipeline_for("none")["keys"]
+    env = make_env("CrowdNav-Zara1-v1", pipe)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs) and 0.0 < obs["map"].max() <= 1.0

@@ -46,6 +46,8 @@ ROBOT_SCALE = (1.0, 1.0, 0.1, 0.1, 1.0, 1.0)
 PEDESTRIAN_SCALE = (0.2, 0.2, 1.0, 1.0, 1.0)
 POSITION_SCALE = 0.2  # [1/m] forecast means
 COVARIANCE_SCALE = 0.5  # [1/m^2] forecast covariances
+MAP_KEY = "map"  # the scene map's range readings (the -v1 ids)
+MAP_SCALE = 0.125  # [1/m] range readings (capped at 8 m)
 
 
 def scene_of(env_id: str) -> str:
@@ -58,9 +60,10 @@ def scene_of(env_id: str) -> str:
 
 def pipeline_for(
     predictor: str, actions: str = "continuous", planner_costs: bool = False,
-    planner: Mapping[str, Any] | None = None,
+    planner: Mapping[str, Any] | None = None, scene_map: bool = False,
 ) -> dict[str, Any]:
-    """The default observation pipeline for a PPO policy using forecasts from ``predictor``;
+    """The default observation pipeline for a PPO policy using forecasts from ``predictor``
+    (``scene_map``: also the observation's ``map`` range readings, for the -v1 ids);
     ``actions``: ``continuous`` velocities or ``candidates`` indices
     (:mod:`agents.ppo.candidate_actions`); ``planner_costs``: the MPC's terms for every candidate
     join the observation (:mod:`agents.ppo.planner_features`), that MPC planning on the forecast
@@ -73,10 +76,12 @@ def pipeline_for(
     _check_actions(actions, planner_costs)
     if planner and not planner_costs:
         raise ValueError("planner settings: the pipeline runs no MPC (needs planner_costs)")
-    keys = list(BASE_KEYS)
+    keys = list(BASE_KEYS) + ([MAP_KEY] if scene_map else [])
     if planner_costs:
         keys += [COSTS_KEY, CHOICE_KEY]
     scales: dict[str, Any] = {"robot": list(ROBOT_SCALE), "pedestrians": list(PEDESTRIAN_SCALE)}
+    if scene_map:
+        scales[MAP_KEY] = MAP_SCALE
     pred: dict[str, Any] = {"type": predictor}
     if predictor != "none":
         pred["summary"] = True
