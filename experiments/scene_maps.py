@@ -352,7 +352,7 @@ def overlay(
 ) -> None:
     """The camera frame, the map's obstacles and the recorded positions, in the frame's pixels."""
     OUT_IMAGES.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(frame.shape[1] / 100, frame.shape[0] / 100), dpi=80)
+    fig, ax = plt.subplots(figsize=(frame.shape[1] / 100, frame.shape[0] / 100), dpi=60)
     ax.imshow(frame)
     for ring in scene_map.polygons:
         p = to_pixels(matrix, ring)
