@@ -5,11 +5,13 @@
 Prints steps/s, the share of time spent inside pymunk's ``Space.step``, and each figure's
 ratio to its target (3,000 steps/s without predictions, 1,500 with constant-velocity S=20,
 1,000 with Social-Implicit S=20 and online metrics, with replayed or reactive pedestrians).
-A config measured with its base config (``<config>+reactive`` with ``<config>``; ``kalman``, the
-example plug-in forecaster, with ``constant_velocity``) also prints its ratio to it: the two envs
-run in alternating blocks of 100 steps on the same scene, so a changing machine load hits both::
+A config measured with its base config (``<config>+reactive`` or ``<config>+map``, the scene map
+on as the ``-v1`` ids have it, with ``<config>``; ``kalman``, the example plug-in forecaster, with
+``constant_velocity``) also prints its ratio to it: the envs run in alternating blocks of 100
+steps on the same scene, so a changing machine load hits them alike::
 
     python benchmarks/env_speed.py --configs social_implicit+metrics social_implicit+metrics+reactive
+    python benchmarks/env_speed.py --configs social_implicit+metrics social_implicit+metrics+map
     PYTHONPATH=examples/kalman_forecaster/src python benchmarks/env_speed.py \
         --configs constant_velocity kalman
 
@@ -30,7 +32,8 @@ import gymnasium as gym
 import numpy as np
 import pymunk
 
-import crowdenv
+import crowdenv  # noqa: F401  (registers the ids)
+from crowdenv.ids import SCENE_ENV_IDS
 from predictor.plugins import installed_plugins
 
 #: the example plug-in: by entry point when installed, else by import path
@@ -50,9 +53,13 @@ CONFIGS = {
     "kalman": ({"predictor": {"type": KALMAN, "online_metrics": False}}, None),
 }
 REACTIVE = "+reactive"
+CONFIGS["social_implicit+metrics+map"] = (
+    {**CONFIGS["social_implicit+metrics"][0], "map": {"enabled": True}}, 1000.0)
+CONFIGS["none+map"] = ({**CONFIGS["none"][0], "map": {"enabled": True}}, None)
+MAP = "+map"
 #: config -> the config it is measured against when both are asked for (interleaved)
 BASES = {"kalman": "constant_velocity",
-         **{c: c[: -len(REACTIVE)] for c in CONFIGS if c.endswith(REACTIVE)}}
+         **{c: c[: -len(v)] for c in CONFIGS for v in (REACTIVE, MAP) if c.endswith(v)}}
 
 
 def measure(env_id: str, overrides: dict, steps: int) -> tuple[float, float]:
@@ -138,10 +145,10 @@ def measure_interleaved(env_id: str, configs: list[dict], steps: int,
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=3000)
-    ap.add_argument("--scenes", nargs="+", default=list(crowdenv.ENV_IDS.values()))
+    ap.add_argument("--scenes", nargs="+", default=list(SCENE_ENV_IDS))
     ap.add_argument("--configs", nargs="+", default=["none", "constant_velocity"], choices=list(CONFIGS))
     args = ap.parse_args()
-    ids = {scene: env_id for env_id, scene in crowdenv.ENV_IDS.items()}
+    ids = SCENE_ENV_IDS  # the -v0 ids; "+map" turns the map on (what the -v1 ids do)
     print(f"{'scene':<7} {'config':<34} {'steps/s':>8} {'pymunk share':>13} {'vs target':>10} "
           f"{'vs base':>10} {'predict share':>14} {'rest [us/step]':>15}")
     # a config right after its base config on each scene (interleaved with it)

@@ -31,6 +31,7 @@ with ``source="velocity"`` (``mpc:none``), extrapolates the observed velocities 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any, Literal
@@ -152,9 +153,15 @@ class MpcPlanner:
         closest = _closest(goal, np.zeros(2), self.velocities, horizon)
         return (closest - np.linalg.norm(goal)) / (self.max_speed * horizon)
 
-    def plan(self, goal: np.ndarray, knots: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    def plan(self, goal: np.ndarray, knots: np.ndarray, valid: np.ndarray,
+             ranges: np.ndarray | None = None, robot_radius: float = 0.0,
+             blocked: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
         """Velocity (2,) [m/s] for ``goal`` (2,) [m] and pedestrian knots (K, T+1, S, 2) [m]
-        (knot 0 now, then one per forecast step), ``valid`` (K, T+1)."""
+        (knot 0 now, then one per forecast step), ``valid`` (K, T+1). With the observation's
+        map ``ranges`` (B,) [m], candidates whose first velocity held over ``chance_horizon`` would
+        bring the robot (``robot_radius`` [m], plus the safety margin) onto an obstacle are
+        rejected; ``blocked`` (paths
+        (C, n, 2) -> (C,) bool) replaces that test with an exact one (the privileged planner's)."""
         p = self.params
         knots = knots[:, : p.horizon_steps + 1]
         valid = valid[:, : p.horizon_steps + 1]
@@ -181,6 +188,13 @@ class MpcPlanner:
             time_to_contact = np.minimum(contact.min(axis=1), horizon).mean(axis=1)
         score = progress + p.risk_weight * risk
         feasible = chance <= p.chance_threshold
+        hits = None
+        if ranges is not None or blocked is not None:  # the first velocity held over chance_horizon
+            steps = int(math.ceil(p.chance_horizon / self.dt - 1e-9))
+            held = self.velocities[:, None, :] * (np.arange(steps + 1) * self.dt)[None, :, None]
+            reach = robot_radius + p.safety_margin
+            hits = blocked(held) if blocked is not None else obstacle_hits(held, ranges, reach)
+            feasible &= ~hits
         if feasible.any():
             best = int(np.argmin(np.where(feasible, score, np.inf)))
         else:  # no safe candidate: put the bare contact (no safety margin) off as long as possible
@@ -193,6 +207,8 @@ class MpcPlanner:
                     bare = self.contact(self.paths[:, : knots.shape[1]], knots, valid, self.dt,
                                         bare_reach)
                     time_to_contact = np.minimum(bare.min(axis=1), horizon).mean(axis=1)
+            if hits is not None:  # onto an obstacle: the last resort
+                time_to_contact = np.where(hits, -1.0, time_to_contact)
             best = int(np.lexsort((score, -np.round(time_to_contact, 6)))[0])
         self.last_scores = {"progress": progress, "risk": risk, "chance": chance, "score": score,
                             "feasible": feasible, "time_to_contact": time_to_contact}
@@ -204,6 +220,46 @@ class MpcPlanner:
         branch (``contingency``) with every pedestrian sample, at ``reach`` [m]."""
         contact = self.contact(self.paths[:, : knots.shape[1]], knots, valid, self.dt, reach)
         return contact.reshape(len(self.velocities), len(self.second), *contact.shape[1:])
+
+
+def map_outline(ranges: np.ndarray) -> np.ndarray:
+    """(m, 2, 2) [m] robot-frame segments of what the map ``ranges`` (B,) [m] (beam i at
+    ``2 pi i / B``: the observation's ``map`` entry) show: each beam's hit point, joined to the
+    next beam's when that one hits too (readings at the cap are no hit)."""
+    b = len(ranges)
+    beam = 2.0 * np.pi * np.arange(b) / b
+    points = np.stack([ranges * np.cos(beam), ranges * np.sin(beam)], axis=1)
+    hit = ranges < ranges.max() if ranges.min() < ranges.max() else np.zeros(b, dtype=bool)
+    nxt = np.roll(np.arange(b), -1)
+    joined = hit & hit[nxt]
+    dots = np.stack([points[hit], points[hit]], axis=1)
+    chords = np.stack([points[joined], points[nxt][joined]], axis=1)
+    return np.concatenate([dots, chords])
+
+
+def obstacle_hits(paths: np.ndarray, ranges: np.ndarray, radius: float) -> np.ndarray:
+    """(C,) bool: a knot of the robot-frame ``paths`` (C, n, 2) [m] after the first (the robot,
+    at the origin) comes within ``radius`` [m] of the :func:`map_outline` of ``ranges`` (or, for a
+    robot already closer, closer than it is now), or lies beyond the free range along its
+    direction less ``radius`` (the lesser of its two neighbouring beams' readings)."""
+    b = len(ranges)
+    angle = np.mod(np.arctan2(paths[..., 1], paths[..., 0]), 2.0 * np.pi) * (b / (2.0 * np.pi))
+    lo = np.floor(angle).astype(np.int64) % b
+    free = np.minimum(ranges[lo], ranges[(lo + 1) % b])
+    dist = np.hypot(paths[..., 0], paths[..., 1])
+    beyond = ((dist > 0.0) & (dist > free - radius)).any(axis=1)
+    outline = map_outline(ranges)
+    if not len(outline):
+        return beyond
+    a, d = outline[:, 0], outline[:, 1] - outline[:, 0]
+    length2 = np.where((d * d).sum(axis=1) > 0.0, (d * d).sum(axis=1), 1.0)
+    ap = paths[:, :, None, :] - a[None, None]  # (C, n, m, 2)
+    t = np.clip((ap * d).sum(axis=-1) / length2, 0.0, 1.0)
+    off = ap - t[..., None] * d
+    gap2 = (off * off).sum(axis=-1).min(axis=2)  # (C, n) squared distance to the outline
+    limit2 = min(radius * radius, float(gap2[:, 0].min()))  # the robot may stay as close as it is
+    near = (gap2[:, 1:] < limit2 - 1e-12).any(axis=1)
+    return beyond | near
 
 
 def _contingency_time(contact: np.ndarray, horizon: float) -> np.ndarray:
@@ -324,7 +380,8 @@ class MpcPolicy:
         """Action (2,) in [-1, 1] for one observation."""
         knots, valid = observation_knots(obs, self.cfg, self.source)
         goal = np.asarray(obs["robot"], dtype=np.float64)[2:4]
-        v = self.planner.plan(goal, knots, valid)
+        ranges = np.asarray(obs["map"], dtype=np.float64) if "map" in obs else None
+        v = self.planner.plan(goal, knots, valid, ranges, self.cfg.robot.radius)
         return (v / self.cfg.robot.max_speed).astype(np.float32)
 
     def predict(
