@@ -6,13 +6,21 @@ HighwayEnv does), so ``gym.make(id, time_limit=80)`` gives 200-step episodes and
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
 
 from crowdenv.ids import ENV_ID_VERSIONS, ENV_IDS
 
+#: gymnasium's notice when an id with a newer version is made. The versions here are settings
+#: kept side by side (-v0: open space, the benchmark's published results; -v1: the scene maps),
+#: not an old one and its replacement, so the notice would mislead; only it is silenced.
+OUT_OF_DATE_NOTICE = r".*The environment CrowdNav-\w+-v\d+ is out of date"
+
 
 def register_envs() -> None:
-    """Register all ids; calling it again is a no-op."""
+    """Register all ids (and silence :data:`OUT_OF_DATE_NOTICE`); calling it again is a no-op."""
+    warnings.filterwarnings("ignore", message=OUT_OF_DATE_NOTICE, category=DeprecationWarning)
     for env_id, scene in ENV_IDS.items():
         if env_id in gym.registry:
             continue
