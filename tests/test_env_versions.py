@@ -82,3 +82,15 @@ def test_env_behaviour_is_frozen(env_id: str) -> None:
 if __name__ == "__main__":
     for env_id in sorted(crowdenv.ENV_IDS):
         print(f'    "{env_id}": "{behaviour_hash(env_id)}",')
+
+
+def test_a_v0_id_is_made_without_the_out_of_date_notice() -> None:
+    import warnings
+
+    from crowdenv.registration import register_envs
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        register_envs()  # installs the filter again after catch_warnings reset them
+        gym.make("CrowdNav-ETH-v0", predictor="none").close()
+    assert not [w for w in caught if "out of date" in str(w.message)]
