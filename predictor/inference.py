@@ -102,6 +102,28 @@ class Forecaster:
     ) -> np.ndarray:
         """Samples (N, 12, S, 2) [m]; ``observed`` (N,) frames actually observed (1..8, more
         is read as 8) selects each agent's ``observed_noise`` factor (None: full histories)."""
+        h, s = self._checked(histories, num_samples)
+        return self._sample_scenes(h, np.array([len(h)]), s, [as_generator(rng)], observed)
+
+    def predict_scenes(
+        self, histories: object, sizes: object, num_samples: int, rngs: list[object],
+        observed: object = None,
+    ) -> np.ndarray:
+        """Independent scenes in one call: ``histories`` (N, 8, 2) [m] are the agents of
+        scene 0, then scene 1, ... (``sizes`` (E,) agents each, summing to N), ``rngs`` one
+        generator per scene. Scene ``e``'s samples are :meth:`predict` of its agents with
+        ``rngs[e]`` (its noise is drawn from its own generator, in the same order; the scenes
+        do not interact), computed in one batched pass. Returns (N, 12, S, 2) float32 [m]."""
+        h, s = self._checked(histories, num_samples)
+        n = np.asarray(sizes, dtype=np.int64)
+        if n.ndim != 1 or len(n) != len(rngs) or (len(n) and n.min() < 0) or n.sum() != len(h):
+            raise ValueError(f"sizes must be (E,) counts >= 0 summing to {len(h)} agents, one per "
+                             f"generator ({len(rngs)}), got {np.asarray(sizes).tolist()}")
+        return self._sample_scenes(h, n, s, [as_generator(r) for r in rngs], observed)
+
+    def _checked(self, histories: object, num_samples: int) -> tuple[np.ndarray, int]:
+        """``histories`` as float64 (N, 8, 2) and ``num_samples`` as an int; ``ValueError``
+        for a wrong shape, NaN/inf or a bad count."""
         h = np.asarray(histories, dtype=np.float64)
         t_obs = self.model.t_obs
         if h.ndim != 3 or h.shape[1:] != (t_obs, 2):
@@ -110,11 +132,21 @@ class Forecaster:
             raise ValueError("histories contain NaN or inf")
         if isinstance(num_samples, bool) or int(num_samples) != num_samples or num_samples < 1:
             raise ValueError(f"num_samples must be a positive integer, got {num_samples!r}")
-        s = int(num_samples)
-        rng = as_generator(rng)
-        eps = standard_normal_noise(rng, s)
+        return h, int(num_samples)
+
+    def _sample_scenes(
+        self, h: np.ndarray, sizes: np.ndarray, s: int, gens: list, observed: object,
+    ) -> np.ndarray:
+        """The samples of scenes of ``sizes`` agents (checked inputs, one generator each)."""
+        t_obs = self.model.t_obs
         scales = self.velocity_noise  # (8, 2) or None (no velocity-noise term, no draw)
-        offsets = None if scales is None else standard_normal_noise(rng, s, h.shape[0])
+        eps = np.empty((len(sizes), s, 2), dtype=np.float32)  # one (S, 2) draw per scene
+        offsets = None if scales is None else np.empty((h.shape[0], s, 2), dtype=np.float32)
+        first = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        for e, g in enumerate(gens):  # each scene's draws from its own generator, in order
+            eps[e] = standard_normal_noise(g, s)
+            if offsets is not None:
+                offsets[first[e]:first[e + 1]] = standard_normal_noise(g, s, int(sizes[e]))
         if h.shape[0] == 0:
             return np.zeros((0, self.model.t_pred, s, 2), dtype=np.float32)
         rel = np.zeros(h.shape, dtype=np.float32)
@@ -127,12 +159,12 @@ class Forecaster:
             bins = np.minimum(obs, t_obs).astype(np.int64) - 1
         factor = self.observed_noise[bins]  # all 1: the sampler's shared-noise path
         speed = np.sqrt((rel[:, -1] ** 2).sum(-1)) / np.float32(DT)  # (N,) last observed [m/s]
-        newcomers, crowd = self._newcomers_at_crowd_speed(speed, bins)  # the crowd as observed,
+        newcomers, crowd = self._newcomers_by_scene(speed, bins, first)  # the crowd as observed,
         fast, scale = self._fast_agents(speed)  # before the fast agents are slowed below
         if len(fast):  # forecast them at the reference speed: slow the history, and its speed
             rel[fast] /= scale[:, None, None]
             speed[fast] = np.sqrt((rel[fast, -1] ** 2).sum(-1)) / np.float32(DT)
-        out = self._sampler.sample(rel, eps, h[:, -1], factor)
+        out = self._sampler.sample(rel, eps, h[:, -1], factor, sizes=sizes)
         lead = lead_times(self.model.t_pred).astype(np.float32)  # [s]
         weights = self.recentre_weight  # (8,) or None (no shift)
         if weights is not None:
@@ -148,11 +180,28 @@ class Forecaster:
             if len(moved):
                 offset = offsets[moved] * std[moved, None, None]  # (M, S, 2) [m/s]
                 out[moved] += offset[:, None] * lead[None, :, None, None]
-        for moved, c in ((fast, scale[:, None, None, None]), (newcomers, crowd)):
+        for moved, c in ((fast, scale[:, None, None, None]), (newcomers, crowd[:, None, None, None])):
             if len(moved):  # displacements from the current position, scaled
                 origin = h[moved, -1].astype(np.float32)[:, None, None, :]
                 out[moved] = origin + (out[moved] - origin) * c
         return out
+
+    def _newcomers_by_scene(
+        self, speed: np.ndarray, bins: np.ndarray, first: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_newcomers_at_crowd_speed` of every scene (agents ``first[e]:first[e + 1]``):
+        all their indices (M,) and each one's factor (M,) float32."""
+        if self.crowd_speed_ref is None:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float32)
+        idx, fac = [], []
+        for a, b in zip(first[:-1], first[1:]):
+            chosen, c = self._newcomers_at_crowd_speed(speed[a:b], bins[a:b])
+            if len(chosen):
+                idx.append(chosen + a)
+                fac.append(np.full(len(chosen), c, dtype=np.float32))
+        if not idx:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float32)
+        return np.concatenate(idx), np.concatenate(fac)
 
     def _newcomers_at_crowd_speed(self, speed: np.ndarray, bins: np.ndarray) -> tuple[np.ndarray, np.float32]:
         """Indices of the one-frame agents to scale to their crowd's speed and the factor

@@ -64,63 +64,93 @@ class SceneSampler:
 
     def sample(
         self, rel: np.ndarray, eps: np.ndarray, origin: np.ndarray,
-        noise_factor: np.ndarray | None = None,
+        noise_factor: np.ndarray | None = None, sizes: np.ndarray | None = None,
     ) -> np.ndarray:
         """Positions (N, T_p, S, 2) float32 [m]: ``origin`` (N, 2) [m] (each agent's last
         observed position) plus the predicted cumulative displacements.
 
         ``noise_factor`` (N,) multiplies each agent's input noise (None: 1 for everyone, the
-        model as trained)."""
-        n, s = rel.shape[0], eps.shape[0]
+        model as trained). ``sizes`` (E,): the agents are E independent scenes of these sizes,
+        in order, ``eps`` (E, S, 2) their noise; each scene's samples are those of sampling it
+        alone (None: one scene, ``eps`` (S, 2))."""
+        n = rel.shape[0]
+        eps = np.asarray(eps, dtype=np.float32)
+        if sizes is None:
+            sizes, eps = np.array([n]), eps[None]
+        s = eps.shape[1]
         out = np.empty((n, self.t_pred, s, self.p), dtype=np.float32)
         if n == 0:
             return out
         x = np.ascontiguousarray(rel.transpose(0, 2, 1), dtype=np.float32).reshape(n, -1)
-        eps = np.asarray(eps, dtype=np.float32)
         origin = np.asarray(origin, dtype=np.float32)
+        scene = np.repeat(np.arange(len(sizes)), sizes)  # (N,) scene of each agent
         zone = self.zone_of(rel)
         kernels = numba_kernels()
         layer2_inputs = kernels.layer2_inputs if kernels else self._layer2_inputs
         scatter = kernels.scatter_positions if kernels else _scatter_positions
+        f = self.p * self.t_obs
         for z in np.unique(zone):
-            idx = np.flatnonzero(zone == z)  # the zone's sub-scene, in scene order
+            idx = np.flatnonzero(zone == z)  # each scene's sub-scene of the zone, in scene order
             fac = None if noise_factor is None else noise_factor[idx]
-            h3 = layer2_inputs(*self._layer1(x[idx], eps, int(z), fac))
+            starts = np.flatnonzero(np.diff(scene[idx], prepend=-1))  # each sub-scene's first
+            h3 = layer2_inputs(*self._layer1(x[idx], eps, int(z), fac, scene[idx], starts))
+            if len(starts) > 1:  # no neighbour columns across the sub-scenes' borders
+                h3[starts[1:], :, :f] = 0.0
+                h3[starts[1:] - 1, :, 2 * f : 3 * f] = 0.0
             o = (h3.reshape(-1, h3.shape[-1]) @ self.w2[z]).reshape(len(idx), s, -1)
             o += self.b2[z]
             scatter(o, origin[idx], idx, out)
         return out
 
     def _layer1(
-        self, x: np.ndarray, eps: np.ndarray, z: int, factor: np.ndarray | None = None
+        self, x: np.ndarray, eps: np.ndarray, z: int, factor: np.ndarray | None,
+        scene: np.ndarray, starts: np.ndarray,
     ) -> tuple[np.ndarray, ...]:
-        """Sub-scene inputs x (L, f) in (p, t) order -> layer-1 outputs without the noise
-        (L, 4f), their noise part per neighbour type (4, S, 4f) and each agent's type (L,).
+        """Sub-scene inputs x (L, f) in (p, t) order, the agents of sub-scenes beginning at rows
+        ``starts`` (scene ``scene`` (L,) of each, noise ``eps`` (E, S, 2) per scene) -> layer-1
+        outputs without the noise (L, 4f), a table of noise parts (R, S, 4f) and each agent's
+        row in it (L,).
 
-        With per-agent noise factors (L,) the noise part is per agent instead: (L, S, 4f) and
-        type ``l`` for agent ``l`` (the left, own and right columns' noise scaled by their
-        agents' factors)."""
+        A sub-scene's table is its noise part per neighbour type (4 rows, read by the agent's
+        type: interior, first, last or only agent), or with per-agent noise factors (not all 1)
+        one row per agent (the left, own and right columns' noise scaled by their agents'
+        factors)."""
         length, f = x.shape
+        ends = np.append(starts[1:], length)
         zero = np.zeros((1, f), dtype=np.float32)
-        x3 = np.concatenate(
-            [np.concatenate([zero, x[:-1]]), x, np.concatenate([x[1:], zero])], axis=1
-        )
-        a = x3 @ self.w1[z] + self.b1[z]
-        kind = np.full(length, _INTERIOR)
-        if length == 1:
-            kind[0] = _ONLY
-        else:
-            kind[0], kind[-1] = _FIRST, _LAST
-        if factor is not None and not np.all(factor == 1.0):
-            g = self.column_noise[z]  # (3 columns, P, 4f)
-            fl = np.concatenate([[0.0], factor[:-1]]).astype(np.float32)
-            fr = np.concatenate([factor[1:], [0.0]]).astype(np.float32)
-            basis = (fl[:, None, None] * g[0] + factor.astype(np.float32)[:, None, None] * g[1]
-                     + fr[:, None, None] * g[2])  # (L, P, 4f)
-            noise = np.float32(self.sigmas[z]) * np.einsum("sp,lpf->lsf", eps, basis)
-            return a, np.ascontiguousarray(noise, dtype=np.float32), np.arange(length)
-        noise = np.float32(self.sigmas[z]) * (eps @ self.noise_basis[z])
-        return a, noise, kind
+        left = np.concatenate([zero, x[:-1]])
+        right = np.concatenate([x[1:], zero])
+        if len(starts) > 1:  # each sub-scene's first has no left, its last no right neighbour
+            left[starts] = 0.0
+            right[ends - 1] = 0.0
+        a = np.concatenate([left, x, right], axis=1) @ self.w1[z] + self.b1[z]
+        sigma = np.float32(self.sigmas[z])
+        tables, kinds, rows = [], [], 0
+        for a0, a1 in zip(starts, ends):
+            e = eps[scene[a0]]
+            fs = None if factor is None else factor[a0:a1]
+            if fs is not None and not np.all(fs == 1.0):
+                g = self.column_noise[z]  # (3 columns, P, 4f)
+                fl = np.concatenate([[0.0], fs[:-1]]).astype(np.float32)
+                fr = np.concatenate([fs[1:], [0.0]]).astype(np.float32)
+                basis = (fl[:, None, None] * g[0] + fs.astype(np.float32)[:, None, None] * g[1]
+                         + fr[:, None, None] * g[2])  # (L, P, 4f)
+                tables.append(np.ascontiguousarray(
+                    sigma * np.einsum("sp,lpf->lsf", e, basis), dtype=np.float32))
+                kinds.append(rows + np.arange(a1 - a0))
+                rows += a1 - a0
+                continue
+            tables.append(sigma * (e @ self.noise_basis[z]))
+            kind = np.full(a1 - a0, _INTERIOR)
+            if a1 - a0 == 1:
+                kind[0] = _ONLY
+            else:
+                kind[0], kind[-1] = _FIRST, _LAST
+            kinds.append(rows + kind)
+            rows += 4
+        table = tables[0] if len(tables) == 1 else np.concatenate(tables)
+        kind_all = kinds[0] if len(kinds) == 1 else np.concatenate(kinds)
+        return a, np.ascontiguousarray(table, dtype=np.float32), kind_all
 
     @staticmethod
     def _layer2_inputs(a: np.ndarray, noise: np.ndarray, kind: np.ndarray) -> np.ndarray:

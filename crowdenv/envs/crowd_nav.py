@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from functools import cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -35,6 +35,21 @@ from crowdenv.sim.world import CrowdWorld
 from predictor.history import OBS_LEN
 
 RESET_OPTIONS = ("window", "recording", "start_time", "start", "goal")
+
+
+class _Outcome(NamedTuple):
+    """What a step's physics decided, carried from :meth:`CrowdNavEnv._advance` to
+    :meth:`CrowdNavEnv._conclude`."""
+
+    before: np.ndarray  # [m] robot position before the step
+    after: np.ndarray  # [m] and after it
+    ordered: list[Any]  # the step's contact states, in contact order
+    collision_kind: str | None
+    terminated: bool
+    truncated: bool
+    success: bool
+    out_of_bounds: bool
+    goal_distance: float  # [m] centre to goal after the step
 
 
 @cache
@@ -175,6 +190,13 @@ class CrowdNavEnv(gym.Env):
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Start an episode. ``options``: ``window`` ("train"/"eval"), ``recording``,
         ``start_time`` [s], ``start`` and ``goal`` (x, y) [m]."""
+        self._begin(seed, options)
+        self._refresh_forecast()
+        return self._observe(), self._info(False, False, False, False)
+
+    def _begin(self, seed: int | None, options: dict[str, Any] | None) -> None:
+        """``reset`` up to the forecast: the episode's world, robot and bookkeeping (the
+        forecast of the first scene is :meth:`_refresh_forecast`'s, left to the caller)."""
         super().reset(seed=seed)
         options = dict(options or {})
         for key in options:
@@ -216,7 +238,6 @@ class CrowdNavEnv(gym.Env):
         self._scene_step = -1
         self._update_now()
         self._path: list[np.ndarray] = [self.world.robot_position]
-        return self._observe(), self._info(False, False, False, False)
 
     @staticmethod
     def _point(value: Any, name: str) -> np.ndarray:
@@ -248,6 +269,14 @@ class CrowdNavEnv(gym.Env):
     def step(
         self, action: Any
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        outcome = self._advance(action)
+        self._refresh_forecast()
+        self._update_online(score=True)
+        return self._conclude(outcome)
+
+    def _advance(self, action: Any) -> _Outcome:
+        """``step`` up to the forecast: the action, the physics, the episode's end and the
+        current scene (its forecast is :meth:`_refresh_forecast`'s, left to the caller)."""
         if self.world is None or self._done:
             raise RuntimeError("call reset() before step() (the episode has ended)")
         a = self._check_action(action)
@@ -290,8 +319,33 @@ class CrowdNavEnv(gym.Env):
 
         goal_distance = math.hypot(self.goal[0] - after[0], self.goal[1] - after[1])
         self._update_now(after)
-        if self._online is not None:
-            self._online.reveal(self._now_step, world.track)
+        self._done = terminated or truncated
+        return _Outcome(before, after, ordered, collision_kind, terminated, truncated, success,
+                        out_of_bounds, goal_distance)
+
+    def _update_online(self, score: bool) -> None:
+        """The online metrics after a step: reveal the futures now known (and at the episode's
+        end drop the rest); ``score`` False leaves the scoring of what matured to the caller
+        (:func:`crowdenv.envs.forecast_metrics.score_together`)."""
+        if self._online is None:
+            return
+        assert self.world is not None
+        self._online.reveal(self._now_step, self.world.track, score=score)
+        if self._done:
+            self._online.finish(score=score)
+
+    def _conclude(
+        self, outcome: _Outcome
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """``step`` after the forecast and the online metrics: reward, info and observation."""
+        assert self.world is not None
+        world, cfg = self.world, self.cfg
+        before, after, ordered = outcome.before, outcome.after, outcome.ordered
+        collision_kind, terminated, truncated = (
+            outcome.collision_kind, outcome.terminated, outcome.truncated)
+        success, out_of_bounds, goal_distance = (
+            outcome.success, outcome.out_of_bounds, outcome.goal_distance)
+        collision = collision_kind is not None
         self._stats.record(math.hypot(after[0] - before[0], after[1] - before[1]), self._nearest)
         self._social.record(
             after, world.robot_velocity, self._now_pos, world.pedestrian_velocities(self._now_cols),
@@ -308,9 +362,6 @@ class CrowdNavEnv(gym.Env):
         )
         self._goal_distance = goal_distance
 
-        self._done = terminated or truncated
-        if self._done and self._online is not None:
-            self._online.finish()
         info = self._info(success, collision, truncated, out_of_bounds)
         if ordered:
             replay = world.replay
@@ -376,7 +427,15 @@ class CrowdNavEnv(gym.Env):
             gap = self.cfg.robot.radius + self.cfg.pedestrian_radius
             self._nearest = float(math.sqrt(self._now_d2.min()) - gap)
         self._now_step = int(math.floor(self.world.time / ANNOTATION_DT + 1e-9))
-        if self.forecaster is not None and self._now_step != self._scene_step:
+
+    @property
+    def _forecast_due(self) -> bool:
+        """Whether the current scene has no forecast yet (a new annotation step)."""
+        return self.forecaster is not None and self._now_step != self._scene_step
+
+    def _refresh_forecast(self) -> None:
+        """Forecast the current scene if it is new (one ``predict`` call)."""
+        if self._forecast_due:
             self._refresh_scene(self._now_step)
 
     def _record_deviation(self) -> None:
@@ -398,6 +457,17 @@ class CrowdNavEnv(gym.Env):
 
     def _refresh_scene(self, k: int) -> None:
         """Histories of everyone present at annotation step ``k``, and one batched forecast."""
+        request = self._scene_request(k)
+        if request is not None:
+            assert self.forecaster is not None
+            hist, observed = request
+            self._scene_forecast(self.forecaster.predict(
+                hist, self.cfg.predictor.num_samples, self._forecast_rng, observed=observed))
+
+    def _scene_request(self, k: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The scene at annotation step ``k``: the forecaster's inputs (histories, observed
+        frames) of everyone present, or None where no ``predict`` is needed (nobody present,
+        or the ground-truth oracle: the forecast is then set here)."""
         assert self.world is not None and self.forecaster is not None
         replay = self.world.track  # where everyone actually was
         columns = np.flatnonzero(replay.present[k])
@@ -407,20 +477,27 @@ class CrowdNavEnv(gym.Env):
         if len(columns) and isinstance(self.forecaster, GroundTruthForecaster):
             self._forecast = self.forecaster.from_replay(replay, columns, k, p.num_samples)
         elif len(columns):
-            hist, observed = self._forecaster_inputs(columns, k)
-            self._forecast = self.forecaster.predict(
-                hist, p.num_samples, self._forecast_rng, observed=observed)
-            if p.truth_for_observed:  # the diagnostic oracle (predictor.truth_for_observed)
-                told = np.isin(observed, p.truth_for_observed)
-                if told.any():
-                    self._forecast = np.array(self._forecast)  # the memo's arrays are read-only
-                    truth = GroundTruthForecaster(p.horizon).from_replay(
-                        replay, columns[told], k, p.num_samples)
-                    if p.truth_weight < 1.0:  # each sample's error scaled by 1 - w
-                        truth += np.float32(1.0 - p.truth_weight) * (self._forecast[told] - truth)
-                    self._forecast[told] = truth
+            hist, self._scene_observed = self._forecaster_inputs(columns, k)
+            return hist, self._scene_observed
         else:
             self._forecast = np.zeros((0, p.horizon, p.num_samples, 2), dtype=np.float32)
+        return None
+
+    def _scene_forecast(self, samples: np.ndarray) -> None:
+        """The forecaster's samples (n, T, S, 2) [m] of the scene :meth:`_scene_request` asked for."""
+        assert self.world is not None
+        replay, k, columns = self.world.track, self._scene_step, self._scene_cols
+        p = self.cfg.predictor
+        self._forecast = samples
+        if p.truth_for_observed:  # the diagnostic oracle (predictor.truth_for_observed)
+            told = np.isin(self._scene_observed, p.truth_for_observed)
+            if told.any():
+                self._forecast = np.array(self._forecast)  # the memo's arrays are read-only
+                truth = GroundTruthForecaster(p.horizon).from_replay(
+                    replay, columns[told], k, p.num_samples)
+                if p.truth_weight < 1.0:  # each sample's error scaled by 1 - w
+                    truth += np.float32(1.0 - p.truth_weight) * (self._forecast[told] - truth)
+                self._forecast[told] = truth
 
     def _forecaster_inputs(self, columns: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """What a forecaster gets for replay ``columns`` at annotation step ``k``: histories (n,
