@@ -50,8 +50,30 @@ class ConstantVelocityPredictor:
         del observed
         h = checked_histories(histories, num_samples)
         n = h.shape[0]
-        v = (h[:, -1] - h[:, -2]) / DT if h.shape[1] > 1 else np.zeros((n, 2))
         noise = rng.standard_normal((n, 1, num_samples, 2)) * self.noise_std
+        return self._positions(h, noise)
+
+    def predict_scenes(
+        self, histories: np.ndarray, sizes: np.ndarray, num_samples: int,
+        rngs: list[np.random.Generator], observed: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Independent scenes in one call (``sizes`` (E,) agents each, in order, one generator
+        per scene): scene ``e``'s samples are :meth:`predict` of its agents with ``rngs[e]``."""
+        del observed
+        h = checked_histories(histories, num_samples)
+        sizes = np.asarray(sizes, dtype=np.int64)
+        if sizes.ndim != 1 or len(sizes) != len(rngs) or sizes.sum() != len(h):
+            raise ValueError(f"sizes must be (E,) counts summing to {len(h)}, one per generator")
+        noise = np.concatenate([
+            rng.standard_normal((int(n), 1, num_samples, 2)) for rng, n in zip(rngs, sizes, strict=True)
+        ]) if len(sizes) else np.zeros((0, 1, num_samples, 2))
+        return self._positions(h, noise * self.noise_std)
+
+    def _positions(self, h: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        """Samples (N, horizon, S, 2) float32 [m] from histories ``h`` (N, H, 2) [m] and velocity
+        noise ``noise`` (N, 1, S, 2) [m/s]."""
+        n = h.shape[0]
+        v = (h[:, -1] - h[:, -2]) / DT if h.shape[1] > 1 else np.zeros((n, 2))
         t = lead_times(self.horizon)[None, :, None, None]  # [s]
         out = h[:, -1][:, None, None, :] + (v[:, None, None, :] + noise) * t
         return out.astype(np.float32)
@@ -77,3 +99,11 @@ class StaticPredictor:
         h = checked_histories(histories, num_samples)
         out = np.broadcast_to(h[:, -1][:, None, None, :], (h.shape[0], self.horizon, num_samples, 2))
         return out.astype(np.float32)
+
+    def predict_scenes(
+        self, histories: np.ndarray, sizes: np.ndarray, num_samples: int,
+        rngs: list[np.random.Generator], observed: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Independent scenes in one call: the same as :meth:`predict` of all their agents (no draw)."""
+        del sizes, rngs
+        return self.predict(histories, num_samples, None, observed)

@@ -194,7 +194,7 @@ class Forecaster:
         if self.crowd_speed_ref is None:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float32)
         idx, fac = [], []
-        for a, b in zip(first[:-1], first[1:]):
+        for a, b in zip(first[:-1], first[1:], strict=True):
             chosen, c = self._newcomers_at_crowd_speed(speed[a:b], bins[a:b])
             if len(chosen):
                 idx.append(chosen + a)

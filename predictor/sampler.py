@@ -126,7 +126,7 @@ class SceneSampler:
         a = np.concatenate([left, x, right], axis=1) @ self.w1[z] + self.b1[z]
         sigma = np.float32(self.sigmas[z])
         tables, kinds, rows = [], [], 0
-        for a0, a1 in zip(starts, ends):
+        for a0, a1 in zip(starts, ends, strict=True):
             e = eps[scene[a0]]
             fs = None if factor is None else factor[a0:a1]
             if fs is not None and not np.all(fs == 1.0):

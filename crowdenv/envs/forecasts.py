@@ -54,18 +54,31 @@ class MemoForecaster:
         self, histories: np.ndarray, num_samples: int, rng: np.random.Generator,
         observed: np.ndarray | None = None,
     ) -> np.ndarray:
+        key, out = self.recall(histories, num_samples, observed)
+        if out is None:
+            out = self.remember(key, self.inner.predict(histories, num_samples, rng, observed=observed))
+        return out
+
+    def recall(
+        self, histories: np.ndarray, num_samples: int, observed: np.ndarray | None = None,
+    ) -> tuple[tuple[Any, ...], np.ndarray | None]:
+        """The memo's key of an input and its samples, or None (counted as a miss) if new."""
         h = np.ascontiguousarray(histories)
         obs = None if observed is None else np.asarray(observed, dtype=np.int64).tobytes()
         key = (h.shape, h.dtype.str, h.tobytes(), obs, int(num_samples))
         out = self._cache.get(key)
         if out is None:
             self.misses += 1
-            out = np.asarray(self.inner.predict(histories, num_samples, rng, observed=observed))
-            out.setflags(write=False)
-            if len(self._cache) < self.max_items:
-                self._cache[key] = out
         else:
             self.hits += 1
+        return key, out
+
+    def remember(self, key: tuple[Any, ...], samples: np.ndarray) -> np.ndarray:
+        """Keep the inner forecaster's ``samples`` of a missed input (read-only) under ``key``."""
+        out = np.asarray(samples)
+        out.setflags(write=False)
+        if len(self._cache) < self.max_items:
+            self._cache[key] = out
         return out
 
 

@@ -1,0 +1,215 @@
+"""CrowdNav-<Scene>-v0 as a native vector env: N independent crowds stepped in one process.
+
+    envs = gym.make_vec("CrowdNav-ETH-v0", num_envs=16, vectorization_mode="vector_entry_point")
+
+Each sub-env is a :class:`crowdenv.envs.crowd_nav.CrowdNavEnv` (its own world, seed, window and
+generators); a step runs every sub-env's physics, then **one** forecast call for the new scenes
+of all of them (:func:`crowdenv.vector.forecasts.forecast_together`), **one** scoring call of
+the online forecast metrics that matured (:func:`crowdenv.envs.forecast_metrics.score_together`),
+and the conclusion (reward, info, observation) of each. With the same seeds and actions the
+observations, rewards, terminations, truncations and infos are those of ``SyncVectorEnv`` over
+the same single envs (tested; see :mod:`crowdenv.vector.forecasts` for which forecasters give
+them bit for bit).
+
+Gymnasium 1.x semantics: ``autoreset_mode`` next-step (the default, as ``SyncVectorEnv``'s),
+same-step (the final observation and info in ``info["final_obs"]`` and ``info["final_info"]``)
+or disabled; ``reset(options={"reset_mask": ...})`` resets some envs; batched ``info`` with
+``_``-masks, ``episode_metrics`` of every episode that ended.
+"""
+
+from __future__ import annotations
+
+from copy import deepcopy
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from crowdenv.envs.crowd_nav import CrowdNavEnv
+from crowdenv.envs.forecast_metrics import score_together
+from crowdenv.vector.forecasts import forecast_together
+
+
+class CrowdNavVectorEnv(VectorEnv):
+    """``num_envs`` CrowdNav envs of one scene and config, stepped together (see the module).
+
+    ``scene``, ``render_mode``, ``config`` and the keyword ``overrides`` are those of
+    :class:`~crowdenv.envs.crowd_nav.CrowdNavEnv`, shared by every sub-env."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 5,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int,
+        scene: str = "eth",
+        render_mode: str | None = None,
+        config: dict[str, Any] | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        copy: bool = True,
+        **overrides: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        self.autoreset_mode = AutoresetMode(autoreset_mode)
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
+        self.envs = [CrowdNavEnv(scene, render_mode, config, **overrides) for _ in range(num_envs)]
+        first = self.envs[0]
+        self.num_envs = int(num_envs)
+        self.render_mode = render_mode
+        self.copy = copy
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.cfg = first.cfg
+        self._obs = {key: np.zeros((self.num_envs, *box.shape), dtype=box.dtype)
+                     for key, box in self.single_observation_space.spaces.items()}
+        self._rewards = np.zeros(self.num_envs, dtype=np.float64)
+        self._terminations = np.zeros(self.num_envs, dtype=np.bool_)
+        self._truncations = np.zeros(self.num_envs, dtype=np.bool_)
+        self._autoreset_envs = np.zeros(self.num_envs, dtype=np.bool_)
+        self._started = False
+
+    # --- the batched phases ----------------------------------------------------------------
+    def _forecast_due(self, chosen: list[int]) -> None:
+        """One forecast call for the new scenes of envs ``chosen``."""
+        envs, requests = [], []
+        for i in chosen:
+            env = self.envs[i]
+            if env._forecast_due:
+                request = env._scene_request(env._now_step)
+                if request is not None:
+                    envs.append(env)
+                    requests.append((*request, env._forecast_rng))
+        if not requests:
+            return
+        samples = forecast_together([env.forecaster for env in envs], requests,
+                                    self.cfg.predictor.num_samples)
+        for env, s in zip(envs, samples, strict=True):
+            env._scene_forecast(s)
+
+    def _update_online(self, stepped: list[int]) -> None:
+        """The online metrics of envs ``stepped`` after their step: one scoring call."""
+        if self.envs[0]._online is None:
+            return
+        for i in stepped:
+            self.envs[i]._update_online(score=False)
+        score_together([self.envs[i]._online for i in stepped])
+
+    def _store(self, i: int, obs: dict[str, np.ndarray]) -> None:
+        for key, value in obs.items():
+            self._obs[key][i] = value
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        return deepcopy(self._obs) if self.copy else self._obs
+
+    # --- the VectorEnv API -----------------------------------------------------------------
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Reset every env (``seed``: None, an int ``s`` for seeds ``s, s + 1, ...``, or one per
+        env), or with ``options["reset_mask"]`` (num_envs,) bool only those; the other
+        ``options`` go to every env's reset."""
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"seed: a list of {self.num_envs} seeds (num_envs), got {len(seeds)}")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            chosen = list(range(self.num_envs))
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"options['reset_mask']: a bool array of shape ({self.num_envs},) "
+                                 f"with at least one True, got {mask!r}")
+            if not self._started:
+                raise RuntimeError("options['reset_mask']: reset every env first")
+            chosen = [int(i) for i in np.flatnonzero(mask)]
+        for i in chosen:
+            self.envs[i]._begin(seeds[i], options or None)
+        self._forecast_due(chosen)
+        infos: dict[str, Any] = {}
+        for i in chosen:
+            env = self.envs[i]
+            self._store(i, env._observe())
+            infos = self._add_info(infos, env._info(False, False, False, False), i)
+        self._terminations[chosen] = False
+        self._truncations[chosen] = False
+        self._autoreset_envs[chosen] = False
+        self._started = True
+        return self._observations(), infos
+
+    def step(
+        self, actions: Any
+    ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every env (next-step autoreset: an env that ended last step is reset instead,
+        reward 0)."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(actions)
+        if a.shape[:1] != (self.num_envs,):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {a.shape}")
+        next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
+        if not next_step and self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset_envs.any():
+            ended = np.flatnonzero(self._autoreset_envs).tolist()
+            raise RuntimeError(f"autoreset disabled: reset envs {ended} (reset_mask) before stepping")
+        outcomes = {}
+        for i, env in enumerate(self.envs):
+            if next_step and self._autoreset_envs[i]:
+                env._begin(None, None)
+            else:
+                outcomes[i] = env._advance(a[i])
+        self._forecast_due(list(range(self.num_envs)))
+        self._update_online(list(outcomes))
+        infos: dict[str, Any] = {}
+        for i in range(self.num_envs):
+            env = self.envs[i]
+            if i in outcomes:
+                obs, reward, terminated, truncated, info = env._conclude(outcomes[i])
+            else:
+                obs, reward, terminated, truncated = env._observe(), 0.0, False, False
+                info = env._info(False, False, False, False)
+            self._store(i, obs)
+            self._rewards[i] = reward
+            self._terminations[i] = terminated
+            self._truncations[i] = truncated
+            if self.autoreset_mode != AutoresetMode.SAME_STEP:
+                infos = self._add_info(infos, info, i)
+            else:
+                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i) \
+                    if terminated or truncated else self._add_info(infos, info, i)
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            infos = self._reset_ended(infos)
+        self._autoreset_envs = np.logical_or(self._terminations, self._truncations)
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            self._autoreset_envs[:] = False
+        return (self._observations(), np.copy(self._rewards), np.copy(self._terminations),
+                np.copy(self._truncations), infos)
+
+    def _reset_ended(self, infos: dict[str, Any]) -> dict[str, Any]:
+        """Same-step autoreset: reset the envs that ended (one forecast call for them all); their
+        reset observation and info replace the final ones, which are in ``final_obs``/``final_info``."""
+        ended = [int(i) for i in np.flatnonzero(self._terminations | self._truncations)]
+        for i in ended:
+            self.envs[i]._begin(None, None)
+        self._forecast_due(ended)
+        for i in ended:
+            env = self.envs[i]
+            self._store(i, env._observe())
+            infos = self._add_info(infos, env._info(False, False, False, False), i)
+        return infos
+
+    def render(self) -> tuple[Any, ...] | None:
+        """The frames of every env (``render_mode="rgb_array"``)."""
+        return tuple(env.render() for env in self.envs)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.envs:
+            env.close()
