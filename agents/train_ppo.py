@@ -44,6 +44,7 @@ from agents.files import (
     weights_fingerprint,
 )
 from agents.files import recipe as files_recipe
+from agents.ppo.batched_vec_env import BATCHED, BatchedVecEnv
 from agents.ppo.candidate_actions import ACTION_MODES
 from agents.ppo.imitation import EXPERTS, PretrainConfig
 from agents.ppo.pipeline import PREDICTORS, env_factory, make_env, pipeline_for, scene_of
@@ -218,11 +219,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "scene exist, else constant_velocity)",
     )
     ap.add_argument("--out", type=Path, default=None, help="run folder")
-    ap.add_argument("--vec-env", choices=("auto", *VEC_ENV_KINDS), default="auto",
+    ap.add_argument("--vec-env", choices=("auto", *VEC_ENV_KINDS, BATCHED), default="auto",
                     help="split: env 0 steps in this process, the others in workers; local: all in "
                          "this process; subproc: SB3's SubprocVecEnv; auto: local on machines with "
                          f"at most {AUTO_LOCAL_MAX_CPUS} CPUs (faster there), else split. The same "
-                         "results, bit for bit, with each")
+                         "results, bit for bit, with each. batched: the native vector env "
+                         "(crowdenv.vector: all in this process, one forecast call per step for "
+                         "all envs; Social-Implicit samples equal to about 1e-5 m, so its runs "
+                         "differ from the others'; reproducible; a warm start's expert envs run local)")
     ap.add_argument("--eval-freq", type=int, default=None, help="env steps between evaluations")
     ap.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation")
     ap.add_argument(
@@ -376,7 +380,7 @@ def main(argv: list[str] | None = None) -> Path:
         "seed": args.seed,
         "timesteps": timesteps,
         "n_envs": n_envs,
-        "vec_env": vec_env_kind(args.vec_env, n_envs),
+        "vec_env": BATCHED if args.vec_env == BATCHED else vec_env_kind(args.vec_env, n_envs),
         "eval_freq": eval_freq,
         "n_eval_episodes": eval_episodes,
         "eval_seed": EVAL_SEED,
@@ -415,7 +419,10 @@ def main(argv: list[str] | None = None) -> Path:
     set_random_seed(args.seed)
     fns = [env_factory(f"crowdenv:{env_id}", pipeline, "train", memo, bundled, env_set)
            for _ in range(n_envs)]
-    vec = build_vec_env(fns, args.vec_env)
+    if args.vec_env == BATCHED:
+        vec = BatchedVecEnv(f"crowdenv:{env_id}", n_envs, pipeline, "train", memo, bundled, env_set)
+    else:
+        vec = build_vec_env(fns, args.vec_env)
     vec = VecMonitor(vec)
     policy: Any = hp["policy"]
     ppo_args = ppo_arguments(hp)
@@ -443,7 +450,7 @@ def main(argv: list[str] | None = None) -> Path:
         labelled = [labelled_env_factory(f"crowdenv:{env_id}", expert_pipeline(pipeline, pretrain_cfg),
                                          pretrain_cfg.expert, "train", memo, bundled, env_set)
                     for _ in range(n_envs)]
-        pvec = build_vec_env(labelled, args.vec_env)
+        pvec = build_vec_env(labelled, "local" if args.vec_env == BATCHED else args.vec_env)
         pretrain(model, pvec, pretrain_cfg, args.seed, out, log, progress_bar=not args.no_progress)
         pvec.close()
         pretrain_s = time.perf_counter() - start

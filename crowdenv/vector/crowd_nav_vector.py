@@ -105,6 +105,30 @@ class CrowdNavVectorEnv(VectorEnv):
     def _observations(self) -> dict[str, np.ndarray]:
         return deepcopy(self._obs) if self.copy else self._obs
 
+    # --- every env's own results -----------------------------------------------------------
+    def step_envs(self, actions: Any, chosen: list[int]) -> list[tuple[Any, ...]]:
+        """Step envs ``chosen`` with their ``actions`` (row j for ``chosen[j]``): each one's
+        ``(observation, reward, terminated, truncated, info)`` as its single env's ``step``
+        returns it (one forecast and one online-metrics call for all; no autoreset). The
+        building block of :meth:`step` and of SB3's adapter (:mod:`agents.ppo.batched_vec_env`)."""
+        outcomes = [self.envs[i]._advance(a) for i, a in zip(chosen, actions, strict=True)]
+        self._forecast_due(chosen)
+        self._update_online(chosen)
+        return [self.envs[i]._conclude(o) for i, o in zip(chosen, outcomes, strict=True)]
+
+    def reset_envs(
+        self, chosen: list[int], seeds: list[int | None] | None = None,
+        options: list[dict[str, Any] | None] | None = None,
+    ) -> list[tuple[dict[str, np.ndarray], dict[str, Any]]]:
+        """Reset envs ``chosen`` (``seeds``, ``options``: one each, or None): each one's
+        ``(observation, info)`` as its single env's ``reset`` returns it (one forecast call)."""
+        for j, i in enumerate(chosen):
+            self.envs[i]._begin(None if seeds is None else seeds[j],
+                                None if options is None else options[j])
+        self._forecast_due(chosen)
+        return [(self.envs[i]._observe(), self.envs[i]._info(False, False, False, False))
+                for i in chosen]
+
     # --- the VectorEnv API -----------------------------------------------------------------
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -132,14 +156,11 @@ class CrowdNavVectorEnv(VectorEnv):
             if not self._started:
                 raise RuntimeError("options['reset_mask']: reset every env first")
             chosen = [int(i) for i in np.flatnonzero(mask)]
-        for i in chosen:
-            self.envs[i]._begin(seeds[i], options or None)
-        self._forecast_due(chosen)
+        results = self.reset_envs(chosen, [seeds[i] for i in chosen], [options or None] * len(chosen))
         infos: dict[str, Any] = {}
-        for i in chosen:
-            env = self.envs[i]
-            self._store(i, env._observe())
-            infos = self._add_info(infos, env._info(False, False, False, False), i)
+        for i, (obs, info) in zip(chosen, results, strict=True):
+            self._store(i, obs)
+            infos = self._add_info(infos, info, i)
         self._terminations[chosen] = False
         self._truncations[chosen] = False
         self._autoreset_envs[chosen] = False
@@ -150,61 +171,52 @@ class CrowdNavVectorEnv(VectorEnv):
         self, actions: Any
     ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every env (next-step autoreset: an env that ended last step is reset instead,
-        reward 0)."""
+        reward 0; same-step: reset at once, its final observation and info in ``final_obs``
+        and ``final_info``)."""
         if not self._started:
             raise RuntimeError("call reset() before step()")
         a = np.asarray(actions)
         if a.shape[:1] != (self.num_envs,):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {a.shape}")
-        next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
-        if not next_step and self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset_envs.any():
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and self._autoreset_envs.any():
             ended = np.flatnonzero(self._autoreset_envs).tolist()
             raise RuntimeError(f"autoreset disabled: reset envs {ended} (reset_mask) before stepping")
-        outcomes = {}
-        for i, env in enumerate(self.envs):
-            if next_step and self._autoreset_envs[i]:
-                env._begin(None, None)
-            else:
-                outcomes[i] = env._advance(a[i])
+        resetting = self._autoreset_envs.copy() if mode == AutoresetMode.NEXT_STEP else \
+            np.zeros(self.num_envs, dtype=np.bool_)
+        stepped = [int(i) for i in np.flatnonzero(~resetting)]
+        results: dict[int, tuple[Any, ...]] = {}
+        for i in np.flatnonzero(resetting):  # begun first: one forecast call with the stepped
+            self.envs[i]._begin(None, None)
+        outcomes = [self.envs[i]._advance(a[i]) for i in stepped]
         self._forecast_due(list(range(self.num_envs)))
-        self._update_online(list(outcomes))
+        self._update_online(stepped)
+        for i, outcome in zip(stepped, outcomes, strict=True):
+            results[i] = self.envs[i]._conclude(outcome)
+        for i in np.flatnonzero(resetting):
+            env = self.envs[i]
+            results[int(i)] = (env._observe(), 0.0, False, False, env._info(False, False, False, False))
         infos: dict[str, Any] = {}
         for i in range(self.num_envs):
-            env = self.envs[i]
-            if i in outcomes:
-                obs, reward, terminated, truncated, info = env._conclude(outcomes[i])
-            else:
-                obs, reward, terminated, truncated = env._observe(), 0.0, False, False
-                info = env._info(False, False, False, False)
+            obs, reward, terminated, truncated, info = results[i]
             self._store(i, obs)
             self._rewards[i] = reward
             self._terminations[i] = terminated
             self._truncations[i] = truncated
-            if self.autoreset_mode != AutoresetMode.SAME_STEP:
-                infos = self._add_info(infos, info, i)
+            if mode == AutoresetMode.SAME_STEP and (terminated or truncated):
+                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
             else:
-                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i) \
-                    if terminated or truncated else self._add_info(infos, info, i)
-        if self.autoreset_mode == AutoresetMode.SAME_STEP:
-            infos = self._reset_ended(infos)
-        self._autoreset_envs = np.logical_or(self._terminations, self._truncations)
-        if self.autoreset_mode == AutoresetMode.SAME_STEP:
-            self._autoreset_envs[:] = False
+                infos = self._add_info(infos, info, i)
+        ended = np.logical_or(self._terminations, self._truncations)
+        if mode == AutoresetMode.SAME_STEP and ended.any():
+            chosen = [int(i) for i in np.flatnonzero(ended)]
+            for i, (obs, info) in zip(chosen, self.reset_envs(chosen), strict=True):
+                self._store(i, obs)
+                infos = self._add_info(infos, info, i)
+            ended[:] = False
+        self._autoreset_envs = ended
         return (self._observations(), np.copy(self._rewards), np.copy(self._terminations),
                 np.copy(self._truncations), infos)
-
-    def _reset_ended(self, infos: dict[str, Any]) -> dict[str, Any]:
-        """Same-step autoreset: reset the envs that ended (one forecast call for them all); their
-        reset observation and info replace the final ones, which are in ``final_obs``/``final_info``."""
-        ended = [int(i) for i in np.flatnonzero(self._terminations | self._truncations)]
-        for i in ended:
-            self.envs[i]._begin(None, None)
-        self._forecast_due(ended)
-        for i in ended:
-            env = self.envs[i]
-            self._store(i, env._observe())
-            infos = self._add_info(infos, env._info(False, False, False, False), i)
-        return infos
 
     def render(self) -> tuple[Any, ...] | None:
         """The frames of every env (``render_mode="rgb_array"``)."""
