@@ -72,3 +72,49 @@ def recentre(out: np.ndarray, idx: np.ndarray, w: np.ndarray, last: np.ndarray, 
                 step = w[m] * ((last[m, k] + vel[m, k] * lead[t]) - acc / count)
                 for s in range(n_s):
                     out[i, t, s, k] += step
+
+
+@njit(cache=True, boundscheck=False)  # no fastmath: the numpy path's float32 operations, in order
+def corrections(out: np.ndarray, w: np.ndarray, last: np.ndarray, vel: np.ndarray, lead: np.ndarray,
+                offsets: np.ndarray, std: np.ndarray, fast: np.ndarray, fast_c: np.ndarray,
+                crowd: np.ndarray, crowd_c: np.ndarray, origin: np.ndarray) -> None:
+    """In place, the shipped forecaster's corrections of the samples ``out`` (N, T, S, 2) [m],
+    agent by agent in :meth:`predictor.inference.Forecaster.predict`'s order: recentring by
+    ``w`` (N,) (agents with ``w > 0``; path ``last + vel x lead``, as :func:`recentre`), the
+    velocity noise ``offsets`` (N, S, 2) x ``std`` (N,) [m/s] x lead (agents with ``std > 0``;
+    no term when ``offsets`` is empty), then the displacements from ``origin`` (N, 2) [m] scaled
+    by ``fast_c`` where ``fast`` and by ``crowd_c`` where ``crowd``. Every value equals the numpy
+    path's bit for bit (the same float32 operations in the same order)."""
+    n, n_t, n_s = out.shape[0], out.shape[1], out.shape[2]
+    count = np.float32(n_s)
+    noise = offsets.shape[0] > 0
+    acc = np.empty((n_t, 2), dtype=np.float32)
+    for i in range(n):
+        if w[i] > 0:  # every (t, k) sum in sample order; the T x 2 sums side by side
+            for t in range(n_t):
+                acc[t, 0] = out[i, t, 0, 0]
+                acc[t, 1] = out[i, t, 0, 1]
+            for s in range(1, n_s):
+                for t in range(n_t):
+                    acc[t, 0] += out[i, t, s, 0]
+                    acc[t, 1] += out[i, t, s, 1]
+            for t in range(n_t):
+                step_x = w[i] * ((last[i, 0] + vel[i, 0] * lead[t]) - acc[t, 0] / count)
+                step_y = w[i] * ((last[i, 1] + vel[i, 1] * lead[t]) - acc[t, 1] / count)
+                for s in range(n_s):
+                    out[i, t, s, 0] += step_x
+                    out[i, t, s, 1] += step_y
+        if noise and std[i] > 0:
+            sd = std[i]
+            for t in range(n_t):
+                lt = lead[t]
+                for s in range(n_s):
+                    out[i, t, s, 0] += (offsets[i, s, 0] * sd) * lt
+                    out[i, t, s, 1] += (offsets[i, s, 1] * sd) * lt
+        for flag, c in ((fast[i], fast_c[i]), (crowd[i], crowd_c[i])):
+            if flag:
+                ox, oy = origin[i, 0], origin[i, 1]
+                for t in range(n_t):
+                    for s in range(n_s):
+                        out[i, t, s, 0] = ox + (out[i, t, s, 0] - ox) * c
+                        out[i, t, s, 1] = oy + (out[i, t, s, 1] - oy) * c

@@ -87,6 +87,7 @@ class Forecaster:
     def refresh(self) -> None:
         """Re-read the model's weights (after training or calibrating it further)."""
         self._sampler = SceneSampler(self.model)
+        self._lead = lead_times(self.model.t_pred).astype(np.float32)  # [s]
 
     @property
     def obs_len(self) -> int:
@@ -140,13 +141,17 @@ class Forecaster:
         """The samples of scenes of ``sizes`` agents (checked inputs, one generator each)."""
         t_obs = self.model.t_obs
         scales = self.velocity_noise  # (8, 2) or None (no velocity-noise term, no draw)
-        eps = np.empty((len(sizes), s, 2), dtype=np.float32)  # one (S, 2) draw per scene
-        offsets = None if scales is None else np.empty((h.shape[0], s, 2), dtype=np.float32)
         first = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        for e, g in enumerate(gens):  # each scene's draws from its own generator, in order
-            eps[e] = standard_normal_noise(g, s)
-            if offsets is not None:
-                offsets[first[e]:first[e + 1]] = standard_normal_noise(g, s, int(sizes[e]))
+        if len(gens) == 1:  # one scene: its draws as they are
+            eps = standard_normal_noise(gens[0], s)[None]
+            offsets = None if scales is None else standard_normal_noise(gens[0], s, h.shape[0])
+        else:
+            eps = np.empty((len(sizes), s, 2), dtype=np.float32)  # one (S, 2) draw per scene
+            offsets = None if scales is None else np.empty((h.shape[0], s, 2), dtype=np.float32)
+            for e, g in enumerate(gens):  # each scene's draws from its own generator, in order
+                eps[e] = standard_normal_noise(g, s)
+                if offsets is not None:
+                    offsets[first[e]:first[e + 1]] = standard_normal_noise(g, s, int(sizes[e]))
         if h.shape[0] == 0:
             return np.zeros((0, self.model.t_pred, s, 2), dtype=np.float32)
         rel = np.zeros(h.shape, dtype=np.float32)
@@ -165,17 +170,35 @@ class Forecaster:
             rel[fast] /= scale[:, None, None]
             speed[fast] = np.sqrt((rel[fast, -1] ** 2).sum(-1)) / np.float32(DT)
         out = self._sampler.sample(rel, eps, h[:, -1], factor, sizes=sizes)
-        lead = lead_times(self.model.t_pred).astype(np.float32)  # [s]
+        lead = self._lead  # [s]
         weights = self.recentre_weight  # (8,) or None (no shift)
-        if weights is not None:
-            w = weights[bins].astype(np.float32)  # (N,)
+        w = None if weights is None else weights[bins].astype(np.float32)  # (N,)
+        std = None
+        if offsets is not None and scales is not None:
+            base, per_speed = scales[bins].T
+            std = (base + per_speed * speed).astype(np.float32)  # (N,) [m/s]
+        kernels = numba_kernels()
+        if w is None and std is None and not len(fast) and not len(newcomers):
+            return out  # no correction
+        if kernels is not None:  # all corrections in one pass over the samples
+            n = h.shape[0]
+            none = np.zeros(n, dtype=np.float32)
+            is_fast, fast_c = np.zeros(n, dtype=np.bool_), np.ones(n, dtype=np.float32)
+            is_fast[fast], fast_c[fast] = True, scale
+            is_new, new_c = np.zeros(n, dtype=np.bool_), np.ones(n, dtype=np.float32)
+            is_new[newcomers], new_c[newcomers] = True, crowd
+            current = h[:, -1].astype(np.float32)
+            kernels.corrections(
+                out, none if w is None else w, current, rel[:, -1] / np.float32(DT),
+                lead, np.zeros((0, s, 2), np.float32) if offsets is None else offsets,
+                none if std is None else std, is_fast, fast_c, is_new, new_c, current)
+            return out
+        if w is not None:
             shifted = np.flatnonzero(w > 0)
             if len(shifted):
                 _recentre(out, shifted, w[shifted], h[shifted, -1].astype(np.float32),
                           rel[shifted, -1] / np.float32(DT), lead)
-        if offsets is not None and scales is not None:
-            base, per_speed = scales[bins].T
-            std = (base + per_speed * speed).astype(np.float32)  # (N,) [m/s]
+        if offsets is not None and std is not None:
             moved = np.flatnonzero(std > 0)  # agents whose bin has std 0 are left as they are
             if len(moved):
                 offset = offsets[moved] * std[moved, None, None]  # (M, S, 2) [m/s]
@@ -191,7 +214,7 @@ class Forecaster:
     ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_newcomers_at_crowd_speed` of every scene (agents ``first[e]:first[e + 1]``):
         all their indices (M,) and each one's factor (M,) float32."""
-        if self.crowd_speed_ref is None:
+        if self.crowd_speed_ref is None or not (bins == 0).any():
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float32)
         idx, fac = [], []
         for a, b in zip(first[:-1], first[1:], strict=True):

@@ -27,6 +27,7 @@ from predictor.model import ZONE_EDGES, SocialImplicit
 
 # neighbour-column types of an agent inside its zone's sub-scene
 _INTERIOR, _FIRST, _LAST, _ONLY = 0, 1, 2, 3
+_FIRST_ROW = np.zeros(1, dtype=np.int64)  # the sub-scenes of one scene begin at row 0
 
 
 class SceneSampler:
@@ -83,7 +84,8 @@ class SceneSampler:
             return out
         x = np.ascontiguousarray(rel.transpose(0, 2, 1), dtype=np.float32).reshape(n, -1)
         origin = np.asarray(origin, dtype=np.float32)
-        scene = np.repeat(np.arange(len(sizes)), sizes)  # (N,) scene of each agent
+        one = len(sizes) == 1
+        scene = np.zeros(n, dtype=np.int64) if one else np.repeat(np.arange(len(sizes)), sizes)
         zone = self.zone_of(rel)
         kernels = numba_kernels()
         layer2_inputs = kernels.layer2_inputs if kernels else self._layer2_inputs
@@ -92,7 +94,7 @@ class SceneSampler:
         for z in np.unique(zone):
             idx = np.flatnonzero(zone == z)  # each scene's sub-scene of the zone, in scene order
             fac = None if noise_factor is None else noise_factor[idx]
-            starts = np.flatnonzero(np.diff(scene[idx], prepend=-1))  # each sub-scene's first
+            starts = _FIRST_ROW if one else np.flatnonzero(np.diff(scene[idx], prepend=-1))
             h3 = layer2_inputs(*self._layer1(x[idx], eps, int(z), fac, scene[idx], starts))
             if len(starts) > 1:  # no neighbour columns across the sub-scenes' borders
                 h3[starts[1:], :, :f] = 0.0
@@ -116,13 +118,13 @@ class SceneSampler:
         one row per agent (the left, own and right columns' noise scaled by their agents'
         factors)."""
         length, f = x.shape
-        ends = np.append(starts[1:], length)
+        ends = (length,) if len(starts) == 1 else np.append(starts[1:], length)
         zero = np.zeros((1, f), dtype=np.float32)
         left = np.concatenate([zero, x[:-1]])
         right = np.concatenate([x[1:], zero])
         if len(starts) > 1:  # each sub-scene's first has no left, its last no right neighbour
             left[starts] = 0.0
-            right[ends - 1] = 0.0
+            right[np.asarray(ends) - 1] = 0.0
         a = np.concatenate([left, x, right], axis=1) @ self.w1[z] + self.b1[z]
         sigma = np.float32(self.sigmas[z])
         tables, kinds, rows = [], [], 0
