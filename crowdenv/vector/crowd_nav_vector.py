@@ -29,6 +29,7 @@ from gymnasium.vector.utils import batch_space
 from crowdenv.envs.crowd_nav import CrowdNavEnv
 from crowdenv.envs.forecast_metrics import score_together
 from crowdenv.vector.forecasts import forecast_together
+from crowdenv.vector.infos import batch_infos
 
 
 class CrowdNavVectorEnv(VectorEnv):
@@ -157,10 +158,10 @@ class CrowdNavVectorEnv(VectorEnv):
                 raise RuntimeError("options['reset_mask']: reset every env first")
             chosen = [int(i) for i in np.flatnonzero(mask)]
         results = self.reset_envs(chosen, [seeds[i] for i in chosen], [options or None] * len(chosen))
-        infos: dict[str, Any] = {}
-        for i, (obs, info) in zip(chosen, results, strict=True):
+        for i, (obs, _) in zip(chosen, results, strict=True):
             self._store(i, obs)
-            infos = self._add_info(infos, info, i)
+        infos = batch_infos([(i, info) for i, (_, info) in zip(chosen, results, strict=True)],
+                            self.num_envs)
         self._terminations[chosen] = False
         self._truncations[chosen] = False
         self._autoreset_envs[chosen] = False
@@ -196,7 +197,7 @@ class CrowdNavVectorEnv(VectorEnv):
         for i in np.flatnonzero(resetting):
             env = self.envs[i]
             results[int(i)] = (env._observe(), 0.0, False, False, env._info(False, False, False, False))
-        infos: dict[str, Any] = {}
+        entries: list[tuple[int, dict[str, Any]]] = []
         for i in range(self.num_envs):
             obs, reward, terminated, truncated, info = results[i]
             self._store(i, obs)
@@ -204,16 +205,17 @@ class CrowdNavVectorEnv(VectorEnv):
             self._terminations[i] = terminated
             self._truncations[i] = truncated
             if mode == AutoresetMode.SAME_STEP and (terminated or truncated):
-                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
+                entries.append((i, {"final_obs": obs, "final_info": info}))
             else:
-                infos = self._add_info(infos, info, i)
+                entries.append((i, info))
         ended = np.logical_or(self._terminations, self._truncations)
         if mode == AutoresetMode.SAME_STEP and ended.any():
             chosen = [int(i) for i in np.flatnonzero(ended)]
             for i, (obs, info) in zip(chosen, self.reset_envs(chosen), strict=True):
                 self._store(i, obs)
-                infos = self._add_info(infos, info, i)
+                entries.append((i, info))
             ended[:] = False
+        infos = batch_infos(entries, self.num_envs)
         self._autoreset_envs = ended
         return (self._observations(), np.copy(self._rewards), np.copy(self._terminations),
                 np.copy(self._truncations), infos)
