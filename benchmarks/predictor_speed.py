@@ -8,6 +8,11 @@ forward (torch, batched matmul implementation: the reference the numpy/numba sam
 ``predict`` is compared with in the same run). Prints the parameter count, the median/p90
 times [ms] and the ratios. Target: < 1 ms for N = 20, S = 20 (the paper reports 1.7 ms on a
 GTX 1080 Ti).
+
+Also the model alone (``Forecaster`` of the same model without the shipped corrections:
+recentring, velocity noise, speed range) against ``predict`` with them, timed in alternating
+blocks so a changing load hits both: the corrections' cost is the ratio (target: at most 1.3x
+the model alone at N = 20).
 """
 
 from __future__ import annotations
@@ -31,6 +36,18 @@ def _time(fn, repeats: int) -> tuple[float, float]:
     return float(np.median(ts) * 1e3), float(np.percentile(ts, 90) * 1e3)
 
 
+def _alternating(first, second, repeats: int, block: int = 25) -> tuple[float, float]:
+    """Median ms per call of ``first`` and ``second`` timed in alternating blocks of ``block``."""
+    a, b = [], []
+    for _ in range(max(repeats // block, 4)):
+        for fn, out in ((first, a), (second, b)):
+            t0 = time.perf_counter()
+            for _ in range(block):
+                fn()
+            out.append((time.perf_counter() - t0) / block)
+    return float(np.median(a) * 1e3), float(np.median(b) * 1e3)
+
+
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--weights", choices=["ours", "official"], default="ours")
@@ -39,7 +56,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--repeats", type=int, default=500)
     a = p.parse_args(argv)
     torch.set_num_threads(1)
-    from predictor.inference import load_official, load_pretrained
+    from predictor.inference import Forecaster, load_official, load_pretrained
 
     fc = (load_pretrained if a.weights == "ours" else load_official)(a.split)
     model = fc.model
@@ -54,6 +71,9 @@ def main(argv: list[str] | None = None) -> dict:
         hist += rng.uniform(-8, 8, size=(n, 1, 2))
         gen = np.random.default_rng(1)
         api_med, api_p90 = _time(lambda h=hist, g=gen: fc.predict(h, a.samples, g), a.repeats)
+        bare = Forecaster(model)  # the model alone: no corrections
+        alone_ms, with_ms = _alternating(lambda h=hist, g=gen, m=bare: m.predict(h, a.samples, g),
+                                         lambda h=hist, g=gen: fc.predict(h, a.samples, g), a.repeats)
         rel = torch.from_numpy(np.diff(hist, axis=1, prepend=hist[:, :1])).float()[None]
         noise = torch.randn(1, a.samples, 2)
 
@@ -63,10 +83,14 @@ def main(argv: list[str] | None = None) -> dict:
 
         fwd_med, fwd_p90 = _time(fwd, a.repeats)
         report["results"][n] = {"predict_ms": api_med, "predict_p90_ms": api_p90,
-                                "forward_ms": fwd_med, "forward_p90_ms": fwd_p90}
+                                "forward_ms": fwd_med, "forward_p90_ms": fwd_p90,
+                                "model_alone_ms": alone_ms, "corrected_ms": with_ms,
+                                "corrections_ratio": with_ms / alone_ms}
         print(f"N = {n:2d}: predict {api_med:.3f} ms (p90 {api_p90:.3f}), "
               f"model forward {fwd_med:.3f} ms (p90 {fwd_p90:.3f}); predict "
-              f"{fwd_med / api_med:.1f}x faster than the forward, {1.0 / api_med:.1f}x under 1 ms")
+              f"{fwd_med / api_med:.1f}x faster than the forward, {1.0 / api_med:.1f}x under 1 ms; "
+              f"with corrections {with_ms:.3f} ms = {with_ms / alone_ms:.2f}x the model alone "
+              f"({alone_ms:.3f} ms)")
     return report
 
 

@@ -6,9 +6,11 @@ The loop of a PPO rollout without the buffer: the policy of ``agents/hyperparams
 (pedestrian encoder, actor and critic) picks the actions of all envs at once, the vector env
 steps them. The envs are ``agents/train_ppo.py``'s (training windows, Social-Implicit clouds,
 the forecast memo), warmed up first so the memo is filled as in a long run. Each kind (split,
-local, subproc) is timed ``--repeats`` times, interleaved; the figure is the median, and the
-ratio is against SB3's ``SubprocVecEnv`` (``subproc``, the reference) measured in the same run.
-Every kind must return the same observations: the script checks their checksums agree.
+local, subproc, and batched: the native vector env, :mod:`agents.ppo.batched_vec_env`) is timed
+``--repeats`` times, interleaved; the figure is the median, and the ratio is against SB3's
+``SubprocVecEnv`` (``subproc``, the reference) measured in the same run; ``batched`` is also
+given against the kind ``--vec-env auto`` is here. Every kind must return the same robot
+observations: the script checks their checksums agree.
 ``--no-policy`` times the vector env alone: seeded uniform random actions instead of the policy.
 The last line says which kind ``--vec-env auto`` (``train_ppo.py``'s default) is on this machine.
 """
@@ -35,14 +37,18 @@ def _time_kind(kind: str, env_id: str, n_envs: int, warmup: int, steps: int, pol
     from stable_baselines3 import PPO
     from stable_baselines3.common.utils import obs_as_tensor
 
+    from agents.ppo.batched_vec_env import BATCHED, BatchedVecEnv
     from agents.ppo.pipeline import env_factory, pipeline_for
     from agents.ppo.split_vec_env import build_vec_env
     from agents.train_ppo import HYPERPARAMS, load_hyperparams, ppo_arguments
 
     hp = load_hyperparams(env_id, HYPERPARAMS)
-    factories = [env_factory(f"crowdenv:{env_id}", pipeline_for("social_implicit"), "train", True)
-                 for _ in range(n_envs)]
-    vec = build_vec_env(factories, kind)
+    pipeline = pipeline_for("social_implicit")
+    factories = [env_factory(f"crowdenv:{env_id}", pipeline, "train", True) for _ in range(n_envs)]
+    if kind == BATCHED:
+        vec = BatchedVecEnv(f"crowdenv:{env_id}", n_envs, pipeline, "train", True)
+    else:
+        vec = build_vec_env(factories, kind)
     model = PPO(hp["policy"], vec, seed=0, device="cpu", **ppo_arguments(hp))
     vec.seed(0)
     obs = vec.reset()
@@ -76,12 +82,14 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--no-policy", action="store_true", help="random actions: the vector env alone")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
+    from agents.ppo.batched_vec_env import BATCHED
     from agents.ppo.split_vec_env import VEC_ENV_KINDS, vec_env_kind
 
-    rates: dict[str, list[float]] = {kind: [] for kind in VEC_ENV_KINDS}
+    kinds = (*VEC_ENV_KINDS, BATCHED)
+    rates: dict[str, list[float]] = {kind: [] for kind in kinds}
     sums: set[str] = set()
     for _ in range(a.repeats):
-        for kind in VEC_ENV_KINDS:
+        for kind in kinds:
             rate, digest = _time_kind(kind, a.env, a.n_envs, a.warmup, a.steps, not a.no_policy)
             rates[kind].append(rate)
             sums.add(digest)
@@ -93,10 +101,15 @@ def main(argv: list[str] | None = None) -> dict:
               "env_steps_per_s": {k: round(float(np.median(v)), 1) for k, v in rates.items()},
               "all_runs": {k: [round(x, 1) for x in v] for k, v in rates.items()},
               "ratio_vs_subproc": {k: round(float(np.median(v)) / ref, 3) for k, v in rates.items()}}
-    for kind in VEC_ENV_KINDS:
+    auto = vec_env_kind("auto", a.n_envs)
+    if auto in rates:
+        result["batched_vs_auto"] = round(float(np.median(rates[BATCHED]) / np.median(rates[auto])), 3)
+    for kind in kinds:
         print(f"{kind:8s} {result['env_steps_per_s'][kind]:7.1f} env steps/s  "
               f"{result['ratio_vs_subproc'][kind]:.2f}x subproc  (runs: {result['all_runs'][kind]})")
     print(f"--vec-env auto is {result['auto']} here ({result['cpus']} CPUs, {a.n_envs} envs)")
+    if "batched_vs_auto" in result:
+        print(f"batched: {result['batched_vs_auto']:.2f}x auto ({auto})")
     print(json.dumps(result))
     return result
 

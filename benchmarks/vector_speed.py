@@ -136,7 +136,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--n-envs", nargs="+", type=int, default=[1, 4, 16, 64])
     ap.add_argument("--steps", type=int, default=200, help="timed vector steps per kind")
     ap.add_argument("--block", type=int, default=25, help="vector steps per interleaved block")
-    ap.add_argument("--warmup", type=int, default=30)
+    ap.add_argument("--warmup", type=int, default=60, help="untimed first steps")
     ap.add_argument("--split-n", type=int, default=16, help="envs of the time split (0: none)")
     a = ap.parse_args(argv)
     import torch
