@@ -217,7 +217,9 @@ class Forecaster:
         if self.crowd_speed_ref is None or not (bins == 0).any():
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float32)
         idx, fac = [], []
-        for a, b in zip(first[:-1], first[1:], strict=True):
+        scene = np.searchsorted(first, np.flatnonzero(bins == 0), side="right") - 1
+        for e in np.unique(scene):  # only the scenes with newcomers
+            a, b = first[e], first[e + 1]
             chosen, c = self._newcomers_at_crowd_speed(speed[a:b], bins[a:b])
             if len(chosen):
                 idx.append(chosen + a)

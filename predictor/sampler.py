@@ -127,32 +127,74 @@ class SceneSampler:
             right[np.asarray(ends) - 1] = 0.0
         a = np.concatenate([left, x, right], axis=1) @ self.w1[z] + self.b1[z]
         sigma = np.float32(self.sigmas[z])
-        tables, kinds, rows = [], [], 0
-        for a0, a1 in zip(starts, ends, strict=True):
-            e = eps[scene[a0]]
-            fs = None if factor is None else factor[a0:a1]
-            if fs is not None and not np.all(fs == 1.0):
-                g = self.column_noise[z]  # (3 columns, P, 4f)
-                fl = np.concatenate([[0.0], fs[:-1]]).astype(np.float32)
-                fr = np.concatenate([fs[1:], [0.0]]).astype(np.float32)
-                basis = (fl[:, None, None] * g[0] + fs.astype(np.float32)[:, None, None] * g[1]
-                         + fr[:, None, None] * g[2])  # (L, P, 4f)
-                tables.append(np.ascontiguousarray(
-                    sigma * np.einsum("sp,lpf->lsf", e, basis), dtype=np.float32))
-                kinds.append(rows + np.arange(a1 - a0))
-                rows += a1 - a0
-                continue
-            tables.append(sigma * (e @ self.noise_basis[z]))
-            kind = np.full(a1 - a0, _INTERIOR)
-            if a1 - a0 == 1:
-                kind[0] = _ONLY
-            else:
-                kind[0], kind[-1] = _FIRST, _LAST
-            kinds.append(rows + kind)
-            rows += 4
-        table = tables[0] if len(tables) == 1 else np.concatenate(tables)
-        kind_all = kinds[0] if len(kinds) == 1 else np.concatenate(kinds)
-        return a, np.ascontiguousarray(table, dtype=np.float32), kind_all
+        if len(starts) == 1:  # one scene: its table as the model's single-scene sampling has it
+            return a, *self._noise_table(eps[scene[0]], z, factor, sigma, length)
+        return a, *self._noise_tables(eps, z, factor, sigma, scene, starts, ends)
+
+    def _noise_table(
+        self, e: np.ndarray, z: int, factor: np.ndarray | None, sigma: np.float32, length: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One sub-scene's noise table and rows (see :meth:`_layer1`), noise ``e`` (S, 2)."""
+        if factor is not None and not np.all(factor == 1.0):
+            g = self.column_noise[z]  # (3 columns, P, 4f)
+            fl = np.concatenate([[0.0], factor[:-1]]).astype(np.float32)
+            fr = np.concatenate([factor[1:], [0.0]]).astype(np.float32)
+            basis = (fl[:, None, None] * g[0] + factor.astype(np.float32)[:, None, None] * g[1]
+                     + fr[:, None, None] * g[2])  # (L, P, 4f)
+            noise = sigma * np.einsum("sp,lpf->lsf", e, basis)
+            return np.ascontiguousarray(noise, dtype=np.float32), np.arange(length)
+        kind = np.full(length, _INTERIOR)
+        if length == 1:
+            kind[0] = _ONLY
+        else:
+            kind[0], kind[-1] = _FIRST, _LAST
+        return np.ascontiguousarray(sigma * (e @ self.noise_basis[z]), dtype=np.float32), kind
+
+    def _noise_tables(
+        self, eps: np.ndarray, z: int, factor: np.ndarray | None, sigma: np.float32,
+        scene: np.ndarray, starts: np.ndarray, ends: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The noise table and rows of several sub-scenes (see :meth:`_layer1`) in two batched
+        operations: the 4-row tables of those without noise factors, the per-agent rows of the
+        others."""
+        length = len(scene)
+        sizes = ends - starts
+        seg = np.repeat(np.arange(len(starts)), sizes)  # sub-scene of each row
+        pos = np.arange(length) - starts[seg]  # row within its sub-scene
+        kind = np.full(length, _INTERIOR)
+        kind[pos == 0] = _FIRST
+        kind[pos == sizes[seg] - 1] = _LAST
+        kind[sizes[seg] == 1] = _ONLY
+        if factor is None:
+            plain = np.ones(len(starts), dtype=bool)
+        else:
+            off = factor != 1.0
+            plain = ~np.logical_or.reduceat(off, starts)  # sub-scenes with every factor 1
+        shared = np.flatnonzero(plain)
+        parts, rows = [], np.empty(length, dtype=np.int64)
+        count = 0
+        if len(shared):  # (G, 4, S, 4f): each sub-scene's noise part per neighbour type
+            table = sigma * (eps[scene[starts[shared]]][:, None] @ self.noise_basis[z][None])
+            parts.append(table.reshape(-1, *table.shape[2:]))
+            slot = np.full(len(starts), -1)
+            slot[shared] = np.arange(len(shared))
+            mine = plain[seg]
+            rows[mine] = 4 * slot[seg[mine]] + kind[mine]
+            count = 4 * len(shared)
+        own = np.flatnonzero(~plain[seg])
+        if len(own):  # per-agent rows: left, own and right columns' noise by their factors
+            assert factor is not None
+            g = self.column_noise[z]
+            f32 = factor.astype(np.float32)
+            fl = np.where(pos > 0, np.concatenate([[np.float32(0)], f32[:-1]]), 0).astype(np.float32)
+            fr = np.where(pos < sizes[seg] - 1, np.concatenate([f32[1:], [np.float32(0)]]), 0
+                          ).astype(np.float32)
+            basis = (fl[own, None, None] * g[0] + f32[own, None, None] * g[1]
+                     + fr[own, None, None] * g[2])  # (M, P, 4f)
+            parts.append(sigma * (eps[scene[own]] @ basis))  # (M, S, 4f)
+            rows[own] = count + np.arange(len(own))
+        table = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        return np.ascontiguousarray(table, dtype=np.float32), rows
 
     @staticmethod
     def _layer2_inputs(a: np.ndarray, noise: np.ndarray, kind: np.ndarray) -> np.ndarray:
