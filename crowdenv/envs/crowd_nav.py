@@ -468,6 +468,16 @@ class CrowdNavEnv(gym.Env):
         """The scene at annotation step ``k``: the forecaster's inputs (histories, observed
         frames) of everyone present, or None where no ``predict`` is needed (nobody present,
         or the ground-truth oracle: the forecast is then set here)."""
+        columns = self._scene_columns(k)
+        if columns is None:
+            return None
+        hist, self._scene_observed = self._forecaster_inputs(columns, k)
+        return hist, self._scene_observed
+
+    def _scene_columns(self, k: int) -> np.ndarray | None:
+        """The replay columns of everyone present at annotation step ``k``, now the scene, or
+        None where no ``predict`` is needed (nobody present, or the ground-truth oracle: the
+        forecast is then set here)."""
         assert self.world is not None and self.forecaster is not None
         replay = self.world.track  # where everyone actually was
         columns = np.flatnonzero(replay.present[k])
@@ -477,8 +487,7 @@ class CrowdNavEnv(gym.Env):
         if len(columns) and isinstance(self.forecaster, GroundTruthForecaster):
             self._forecast = self.forecaster.from_replay(replay, columns, k, p.num_samples)
         elif len(columns):
-            hist, self._scene_observed = self._forecaster_inputs(columns, k)
-            return hist, self._scene_observed
+            return columns
         else:
             self._forecast = np.zeros((0, p.horizon, p.num_samples, 2), dtype=np.float32)
         return None

@@ -29,6 +29,7 @@ from gymnasium.vector.utils import batch_space
 from crowdenv.envs.crowd_nav import CrowdNavEnv
 from crowdenv.envs.forecast_metrics import score_together
 from crowdenv.vector.forecasts import forecast_together
+from crowdenv.vector.histories import forecaster_inputs_together
 from crowdenv.vector.infos import batch_infos
 
 
@@ -75,17 +76,24 @@ class CrowdNavVectorEnv(VectorEnv):
 
     # --- the batched phases ----------------------------------------------------------------
     def _forecast_due(self, chosen: list[int]) -> None:
-        """One forecast call for the new scenes of envs ``chosen``."""
-        envs, requests = [], []
+        """One forecast call for the new scenes of envs ``chosen`` (their histories gathered
+        together, :func:`crowdenv.vector.histories.forecaster_inputs_together`)."""
+        envs, columns = [], []
         for i in chosen:
             env = self.envs[i]
             if env._forecast_due:
-                request = env._scene_request(env._now_step)
-                if request is not None:
+                cols = env._scene_columns(env._now_step)
+                if cols is not None:
                     envs.append(env)
-                    requests.append((*request, env._forecast_rng))
-        if not requests:
+                    columns.append(cols)
+        if not envs:
             return
+        inputs = forecaster_inputs_together(
+            [env.world.track for env in envs], columns, [env._scene_step for env in envs])
+        requests = []
+        for env, (hist, observed) in zip(envs, inputs, strict=True):
+            env._scene_observed = observed
+            requests.append((hist, observed, env._forecast_rng))
         samples = forecast_together([env.forecaster for env in envs], requests,
                                     self.cfg.predictor.num_samples)
         for env, s in zip(envs, samples, strict=True):
