@@ -9,8 +9,9 @@ the forecast memo), warmed up first so the memo is filled as in a long run. Each
 local, subproc, and batched: the native vector env, :mod:`agents.ppo.batched_vec_env`) is timed
 ``--repeats`` times, interleaved; the figure is the median, and the ratio is against SB3's
 ``SubprocVecEnv`` (``subproc``, the reference) measured in the same run; ``batched`` is also
-given against the kind ``--vec-env auto`` is here. Every kind must return the same robot
-observations: the script checks their checksums agree.
+given against the kind ``--vec-env auto`` is here. Every kind but ``batched`` must return the
+same robot observations: the script checks their checksums agree (``batched``'s Social-Implicit
+samples agree to 1e-4 m only, so the policy's actions, and then the episodes, drift apart).
 ``--no-policy`` times the vector env alone: seeded uniform random actions instead of the policy.
 The last line says which kind ``--vec-env auto`` (``train_ppo.py``'s default) is on this machine.
 """
@@ -92,7 +93,8 @@ def main(argv: list[str] | None = None) -> dict:
         for kind in kinds:
             rate, digest = _time_kind(kind, a.env, a.n_envs, a.warmup, a.steps, not a.no_policy)
             rates[kind].append(rate)
-            sums.add(digest)
+            if kind != BATCHED:
+                sums.add(digest)
     if len(sums) != 1:
         raise SystemExit(f"the vector envs returned different observations: {sorted(sums)}")
     ref = float(np.median(rates["subproc"]))
