@@ -11,8 +11,8 @@ GTX 1080 Ti).
 
 Also the model alone (``Forecaster`` of the same model without the shipped corrections:
 recentring, velocity noise, speed range) against ``predict`` with them, timed in alternating
-blocks so a changing load hits both: the corrections' cost is the ratio (target: at most 1.3x
-the model alone at N = 20).
+blocks so a changing load hits both (each one's fastest block): the corrections' cost is the
+ratio (target: at most 1.3x the model alone at N = 20).
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ def _time(fn, repeats: int) -> tuple[float, float]:
 
 
 def _alternating(first, second, repeats: int, block: int = 25) -> tuple[float, float]:
-    """Median ms per call of ``first`` and ``second`` timed in alternating blocks of ``block``."""
+    """ms per call of ``first`` and ``second`` timed in alternating blocks of ``block`` calls:
+    each one's fastest block (a block hit by other processes' load is slower, never faster)."""
     a, b = [], []
     for _ in range(max(repeats // block, 4)):
         for fn, out in ((first, a), (second, b)):
@@ -45,7 +46,7 @@ def _alternating(first, second, repeats: int, block: int = 25) -> tuple[float, f
             for _ in range(block):
                 fn()
             out.append((time.perf_counter() - t0) / block)
-    return float(np.median(a) * 1e3), float(np.median(b) * 1e3)
+    return float(np.min(a) * 1e3), float(np.min(b) * 1e3)
 
 
 def main(argv: list[str] | None = None) -> dict:
