@@ -84,37 +84,44 @@ def corrections(out: np.ndarray, w: np.ndarray, last: np.ndarray, vel: np.ndarra
     velocity noise ``offsets`` (N, S, 2) x ``std`` (N,) [m/s] x lead (agents with ``std > 0``;
     no term when ``offsets`` is empty), then the displacements from ``origin`` (N, 2) [m] scaled
     by ``fast_c`` where ``fast`` and by ``crowd_c`` where ``crowd``. Every value equals the numpy
-    path's bit for bit (the same float32 operations in the same order)."""
+    path's bit for bit (the same float32 operations in the same order). ``out`` and
+    ``offsets`` are C-contiguous: each (S, 2) block is read as one row of 2S values."""
     n, n_t, n_s = out.shape[0], out.shape[1], out.shape[2]
+    m = 2 * n_s
     count = np.float32(n_s)
     noise = offsets.shape[0] > 0
-    acc = np.empty((n_t, 2), dtype=np.float32)
+    flat = out.reshape(n, n_t, m)
+    offs = offsets.reshape(offsets.shape[0], m)
+    acc = np.empty(2 * n_t, dtype=np.float32)
     for i in range(n):
-        if w[i] > 0:  # every (t, k) sum in sample order; the T x 2 sums side by side
+        if w[i] > 0:
             for t in range(n_t):
-                acc[t, 0] = out[i, t, 0, 0]
-                acc[t, 1] = out[i, t, 0, 1]
+                acc[2 * t] = flat[i, t, 0]
+                acc[2 * t + 1] = flat[i, t, 1]
             for s in range(1, n_s):
                 for t in range(n_t):
-                    acc[t, 0] += out[i, t, s, 0]
-                    acc[t, 1] += out[i, t, s, 1]
+                    acc[2 * t] += flat[i, t, 2 * s]
+                    acc[2 * t + 1] += flat[i, t, 2 * s + 1]
             for t in range(n_t):
-                step_x = w[i] * ((last[i, 0] + vel[i, 0] * lead[t]) - acc[t, 0] / count)
-                step_y = w[i] * ((last[i, 1] + vel[i, 1] * lead[t]) - acc[t, 1] / count)
+                sx = w[i] * ((last[i, 0] + vel[i, 0] * lead[t]) - acc[2 * t] / count)
+                sy = w[i] * ((last[i, 1] + vel[i, 1] * lead[t]) - acc[2 * t + 1] / count)
+                row = flat[i, t]
                 for s in range(n_s):
-                    out[i, t, s, 0] += step_x
-                    out[i, t, s, 1] += step_y
+                    row[2 * s] += sx
+                    row[2 * s + 1] += sy
         if noise and std[i] > 0:
             sd = std[i]
+            o = offs[i]
             for t in range(n_t):
                 lt = lead[t]
-                for s in range(n_s):
-                    out[i, t, s, 0] += (offsets[i, s, 0] * sd) * lt
-                    out[i, t, s, 1] += (offsets[i, s, 1] * sd) * lt
+                row = flat[i, t]
+                for j in range(m):
+                    row[j] += (o[j] * sd) * lt
         for flag, c in ((fast[i], fast_c[i]), (crowd[i], crowd_c[i])):
             if flag:
                 ox, oy = origin[i, 0], origin[i, 1]
                 for t in range(n_t):
+                    row = flat[i, t]
                     for s in range(n_s):
-                        out[i, t, s, 0] = ox + (out[i, t, s, 0] - ox) * c
-                        out[i, t, s, 1] = oy + (out[i, t, s, 1] - oy) * c
+                        row[2 * s] = ox + (row[2 * s] - ox) * c
+                        row[2 * s + 1] = oy + (row[2 * s + 1] - oy) * c

@@ -28,6 +28,9 @@ from predictor.model import ZONE_EDGES, SocialImplicit
 # neighbour-column types of an agent inside its zone's sub-scene
 _INTERIOR, _FIRST, _LAST, _ONLY = 0, 1, 2, 3
 _FIRST_ROW = np.zeros(1, dtype=np.int64)  # the sub-scenes of one scene begin at row 0
+#: many scenes are sampled in groups of whole scenes of about this many agents: the layer-2
+#: inputs of one group, (agents, S, 64) float32, stay in the CPU's caches
+CHUNK_AGENTS = 192
 
 
 class SceneSampler:
@@ -82,6 +85,25 @@ class SceneSampler:
         out = np.empty((n, self.t_pred, s, self.p), dtype=np.float32)
         if n == 0:
             return out
+        if len(sizes) > 1 and n > CHUNK_AGENTS:  # whole scenes in groups of about CHUNK_AGENTS
+            first = np.concatenate([[0], np.cumsum(sizes)])
+            group = first[:-1] // CHUNK_AGENTS  # scenes starting in the same chunk go together
+            for g in np.unique(group):
+                scenes = np.flatnonzero(group == g)
+                a, b = first[scenes[0]], first[scenes[-1] + 1]
+                fac = None if noise_factor is None else noise_factor[a:b]
+                out[a:b] = self._sample(rel[a:b], eps[scenes], origin[a:b], fac, sizes[scenes])
+            return out
+        return self._sample(rel, eps, origin, noise_factor, sizes, out)
+
+    def _sample(
+        self, rel: np.ndarray, eps: np.ndarray, origin: np.ndarray,
+        noise_factor: np.ndarray | None, sizes: np.ndarray, out: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """:meth:`sample` of scenes ``sizes`` in one pass (``eps`` (E, S, 2)), into ``out``."""
+        n, s = rel.shape[0], eps.shape[1]
+        if out is None:
+            out = np.empty((n, self.t_pred, s, self.p), dtype=np.float32)
         x = np.ascontiguousarray(rel.transpose(0, 2, 1), dtype=np.float32).reshape(n, -1)
         origin = np.asarray(origin, dtype=np.float32)
         one = len(sizes) == 1
