@@ -10,9 +10,9 @@ times [ms] and the ratios. Target: < 1 ms for N = 20, S = 20 (the paper reports 
 GTX 1080 Ti).
 
 Also the model alone (``Forecaster`` of the same model without the shipped corrections:
-recentring, velocity noise, speed range) against ``predict`` with them, timed in alternating
-blocks so a changing load hits both (each one's fastest block): the corrections' cost is the
-ratio (target: at most 1.3x the model alone at N = 20).
+recentring, velocity noise, speed range) against ``predict`` with them, called in
+turn so a changing load hits both (medians): the corrections' cost is the ratio (target: at
+most 1.3x the model alone at N = 20).
 """
 
 from __future__ import annotations
@@ -36,17 +36,20 @@ def _time(fn, repeats: int) -> tuple[float, float]:
     return float(np.median(ts) * 1e3), float(np.percentile(ts, 90) * 1e3)
 
 
-def _alternating(first, second, repeats: int, block: int = 25) -> tuple[float, float]:
-    """ms per call of ``first`` and ``second`` timed in alternating blocks of ``block`` calls:
-    each one's fastest block (a block hit by other processes' load is slower, never faster)."""
-    a, b = [], []
-    for _ in range(max(repeats // block, 4)):
-        for fn, out in ((first, a), (second, b)):
-            t0 = time.perf_counter()
-            for _ in range(block):
-                fn()
-            out.append((time.perf_counter() - t0) / block)
-    return float(np.min(a) * 1e3), float(np.min(b) * 1e3)
+def _alternating(first, second, repeats: int) -> tuple[float, float]:
+    """Median ms per call of ``first`` and ``second``, called in turn ``repeats`` times each
+    (a changing load hits both alike; the median drops the calls another process slowed)."""
+    for _ in range(max(repeats // 10, 10)):
+        first()
+        second()
+    a, b = np.empty(repeats), np.empty(repeats)
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        first()
+        t1 = time.perf_counter()
+        second()
+        a[i], b[i] = t1 - t0, time.perf_counter() - t1
+    return float(np.median(a) * 1e3), float(np.median(b) * 1e3)
 
 
 def main(argv: list[str] | None = None) -> dict:
