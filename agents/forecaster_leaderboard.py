@@ -324,11 +324,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         init_ray(a.address, a.num_cpus)
     units = plan(entries, a.scenes, a.episodes, a.seed, a.max_dist_scenes, a.max_online_scenes)
     done = run_units(units, a.out / "units", a.resume, a.ray, log)
-    out = {"command": "python -m agents.forecaster_leaderboard " + " ".join(argv),
+    rerun = [x for x in argv if x != "--resume"]  # reusing units changes no result
+    out = {"command": " ".join(["python -m agents.forecaster_leaderboard", *rerun]),
            "episodes": a.episodes, "seed": a.seed, "scenes": a.scenes, "max_dist_scenes": a.max_dist_scenes,
            "max_online_scenes": a.max_online_scenes, "reference": REFERENCE,
            **assemble(entries, a.scenes, done, a.episodes)}
-    out["wall_s"] = round(time.perf_counter() - start, 1)
+    out["unit_seconds"] = round(sum(done["walls"].values()), 1)  # the units' own times, summed
+    out["wall_s"] = round(time.perf_counter() - start, 1)  # this invocation (short with --resume)
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "results.json").write_text(json.dumps(out, indent=1), encoding="utf-8")
     md = report.full_page(out, image="leaderboard.png")

@@ -195,7 +195,7 @@ def summary_table(out: dict[str, Any], intervals: bool = True) -> str:
             rate, lo, hi = pooled_rate(e, scenes, planner, setting, "collision")
             text = f"{rate:.3f}"
             if intervals:
-                text += f" [{lo:.2f}, {hi:.2f}]"
+                text += f" [{lo:.3f}, {hi:.3f}]"
                 p = paired_p(e, ref, scenes, planner, setting, "collision")
                 text += "" if p is None else f" (p {_p(p)})"
             cells.append(text)
@@ -264,8 +264,13 @@ def full_page(out: dict[str, Any], image: str | None = None, heading: str = "##"
 
 
 def readme_table(out: dict[str, Any]) -> str:
-    """The README's compact leaderboard: forecast metrics and pooled collision rates, no intervals."""
-    return budget_note(out) + "\n\n" + summary_table(out, intervals=False)
+    """The README's compact leaderboard: forecast metrics and pooled collision rates, no
+    intervals (a short note, then the table)."""
+    note = (f"Collision rates over {out['episodes']} episodes per scene, planner and setting, pooled over "
+            f"the {len(out['scenes'])} scenes; forecast metrics are means over scenes, offline by the "
+            "Table-1 protocol, online as the env sees people (coverage: calibrated at 0.50 / 0.90). "
+            "Intervals, p, the correlations and every scene: docs/results.md.")
+    return note + "\n\n" + summary_table(out, intervals=False)
 
 
 # --- the picture ---------------------------------------------------------------------------
