@@ -12,6 +12,8 @@ from pathlib import Path
 import pytest
 import tomllib
 
+from crowdenv.ids import ENV_IDS
+
 ROOT = Path(__file__).resolve().parents[1]
 # an absolute path of a build machine (pieces joined so that this file does not match itself)
 _TOPS = "|".join(["tmp", "work", "root", "home", "Users"])
@@ -93,7 +95,7 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path: Path) -> None:
     run = subprocess.run([py, "-c", SMOKE], cwd=tmp_path, env=env, capture_output=True, text=True,
                          timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
-    assert run.stdout.count(" ok") == 5
+    assert run.stdout.count(" ok") == len(ENV_IDS)
     helps = subprocess.run([py, "-m", "agents.train_ppo", "--help"], cwd=tmp_path, env=env,
                            capture_output=True, text=True, timeout=300)
     assert helps.returncode == 0 and "--timesteps" in helps.stdout, helps.stderr[-2000:]

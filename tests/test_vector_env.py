@@ -17,6 +17,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from gymnasium.vector.utils import batch_space
 
 import crowdenv
+from crowdenv.registration import OUT_OF_DATE_NOTICE
 from crowdenv.vector import CrowdNavVectorEnv
 
 pytestmark = pytest.mark.usefixtures("real_data")
@@ -115,6 +116,7 @@ def test_same_numbers_as_sync_vector_env(
     n = 3
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=OUT_OF_DATE_NOTICE, category=DeprecationWarning)
         vec = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
         ref = SyncVectorEnv([lambda: gym.make(ENV_ID, **kwargs) for _ in range(n)])
         tolerant = predictor in ("social_implicit", "official", "memoised")
@@ -188,6 +190,7 @@ def check_vector_env(vec: gym.vector.VectorEnv, seed: int = 0, steps: int = 30) 
 def test_make_vec_passes_vector_checks(env_id: str) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=OUT_OF_DATE_NOTICE, category=DeprecationWarning)
         vec = gym.make_vec(env_id, num_envs=16, vectorization_mode="vector_entry_point")
         assert isinstance(vec.unwrapped, CrowdNavVectorEnv)
         assert vec.unwrapped.spec is not None and vec.unwrapped.spec.id == env_id
