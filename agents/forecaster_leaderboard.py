@@ -35,12 +35,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 from agents.files import RUNS_DIR
+from crowdenv.envs.config import PedestrianModel
+from crowdenv.ids import SCENE_ENV_IDS
 
-SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
-SETTINGS = ("replay", "reactive")  #: pedestrian settings of the closed-loop runs
+SCENES = tuple(SCENE_ENV_IDS)  #: the benchmark's scenes
+SETTINGS: tuple[str, ...] = get_args(PedestrianModel)  #: pedestrian settings of the closed-loop runs
 PLANNERS = {"mpc": "", "contingency": "@contingency"}  #: planner -> its spec's suffix
 REFERENCE = "constant_velocity"  #: the entry every other is paired with (exact McNemar)
 OFFLINE_KEYS = ("ade", "fde", "amd", "amv", "kde")

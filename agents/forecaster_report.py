@@ -20,8 +20,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import rankdata
 
-from agents.stats import Z95, mcnemar_exact, wilson_interval
+from agents.stats import Z95, format_p, mcnemar_exact, wilson_interval
 from crowdenv.ids import SCENE_TITLES
 
 #: the closed-loop columns: (planner, pedestrian setting, title)
@@ -76,21 +77,6 @@ def paired_p(entry: dict[str, Any], reference: dict[str, Any], scenes: list[str]
     return mcnemar_exact(a, b)[2]
 
 
-def _ranks(x: np.ndarray) -> np.ndarray:
-    """Average ranks (1-based) of ``x``, ties sharing their mean rank."""
-    order = np.argsort(x, kind="stable")
-    ranks = np.empty(len(x))
-    sorted_x = x[order]
-    i = 0
-    while i < len(x):
-        j = i
-        while j + 1 < len(x) and sorted_x[j + 1] == sorted_x[i]:
-            j += 1
-        ranks[order[i:j + 1]] = 0.5 * (i + j) + 1.0
-        i = j + 1
-    return ranks
-
-
 def within_scene_spearman(groups: list[tuple[np.ndarray, np.ndarray]]) -> dict[str, float] | None:
     """Spearman's rho of (x, y) pairs ranked within each group (see the module docstring), with
     its 95 % interval: ``{"rho", "lo", "hi", "n", "groups"}``; ``None`` without variation or with
@@ -99,7 +85,7 @@ def within_scene_spearman(groups: list[tuple[np.ndarray, np.ndarray]]) -> dict[s
     for x, y in groups:
         if len(x) < 2:
             continue
-        rx, ry = _ranks(np.asarray(x, float)), _ranks(np.asarray(y, float))
+        rx, ry = rankdata(x), rankdata(y)  # average ranks for ties
         xs.append(rx - rx.mean())
         ys.append(ry - ry.mean())
     if not xs:
@@ -137,12 +123,6 @@ def correlations(out: dict[str, Any]) -> dict[str, dict[str, dict[str, float] | 
 # --- markdown ----------------------------------------------------------------------------------
 def _num(value: float | None, digits: int = 2) -> str:
     return "-" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
-
-
-def _p(value: float | None) -> str:
-    if value is None:
-        return "-"
-    return "< 0.001" if value < 0.001 else f"{value:.3f}"
 
 
 def _mean(values: list[float | None]) -> float | None:
@@ -197,7 +177,7 @@ def summary_table(out: dict[str, Any], intervals: bool = True) -> str:
             if intervals:
                 text += f" [{lo:.3f}, {hi:.3f}]"
                 p = paired_p(e, ref, scenes, planner, setting, "collision")
-                text += "" if p is None else f" (p {_p(p)})"
+                text += "" if p is None else f" (p {format_p(p)})"
             cells.append(text)
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -216,7 +196,7 @@ def scene_table(out: dict[str, Any], scene: str) -> str:
             p = paired_p(e, ref, [scene], planner, setting, "collision")
             cells.append(f"{c['success']:.3f} [{c['success_lo']:.2f}, {c['success_hi']:.2f}] / "
                          f"{c['collision']:.3f} [{c['collision_lo']:.2f}, {c['collision_hi']:.2f}]"
-                         + ("" if p is None else f" (p {_p(p)})"))
+                         + ("" if p is None else f" (p {format_p(p)})"))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

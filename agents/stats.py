@@ -44,6 +44,14 @@ def wilson_interval(successes: float, n: int, z: float = Z95) -> tuple[float, fl
     return (lo, hi)
 
 
+def format_p(p: float | None) -> str:
+    """A p value as the results pages print it: ``< 0.001`` below that, else 3 decimals; ``-``
+    for none."""
+    if p is None:
+        return "-"
+    return "< 0.001" if p < 0.001 else f"{p:.3f}"
+
+
 def mcnemar_exact(a: Sequence[int], b: Sequence[int]) -> tuple[int, int, float]:
     """(A-only count, B-only count, two-sided exact p) for paired 0/1 outcomes ``a``, ``b``."""
     if len(a) != len(b):

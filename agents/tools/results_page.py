@@ -36,7 +36,7 @@ from typing import Any
 
 from agents import forecaster_report
 from agents.evaluate import markdown
-from agents.stats import mcnemar_exact, wilson_interval
+from agents.stats import format_p, mcnemar_exact, wilson_interval
 from crowdenv.ids import SCENE_TITLES
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -106,8 +106,7 @@ def _rate(values: list[int], intervals: bool) -> str:
 def _p(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> str:
     if not a or not b or len(a) != len(b):
         return "-"
-    p = mcnemar_exact(pooled(a, "success"), pooled(b, "success"))[2]
-    return "< 0.001" if p < 0.001 else f"{p:.3f}"
+    return format_p(mcnemar_exact(pooled(a, "success"), pooled(b, "success"))[2])
 
 
 def leaderboard(rows: list[dict[str, Any]], intervals: bool) -> str:
